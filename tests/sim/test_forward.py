@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from gaitloop.core.control import StepContext
-from gaitloop.core.forward import ForwardRecommender, fit_forward, train_forward
-from gaitloop.core.model import Hyperparameters, TrainedModel, train_model
+from gaitloop.core.forward import ForwardRecommender, fit_forward
+from gaitloop.core.model import TrainedModel
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.sim.protocols import SCENARIOS, scenario_settings
-from gaitloop.sim.study import simulate_study
 
 
 def test_fit_forward_recovers_a_linear_map_with_subject_effects() -> None:
@@ -25,14 +24,6 @@ def test_fit_forward_recovers_a_linear_map_with_subject_effects() -> None:
     f = fit_forward(X, S, subj, l2=1e-4)
     assert np.allclose(f.jacobian(S[0]), J, atol=0.05)
     assert f.r2 > 0.99
-
-
-@pytest.fixture(scope="module")
-def trained():
-    study = simulate_study(3, seed=31)
-    ds = study.to_dataset()
-    model = train_forward(ds, train_model(ds, Hyperparameters(), threads=1), members=3, seed=1)
-    return study, ds, model
 
 
 def _ctx(study, ds, scenario=1, **kw):

@@ -41,6 +41,7 @@ __all__ = [
     "Recommendation",
     "Recommender",
     "StepContext",
+    "Visit",
     "choose_step",
     "control_delta",
     "effective_range",
@@ -121,6 +122,21 @@ class Recommendation:
 
 
 @dataclass(frozen=True)
+class Visit:
+    """One earlier measured state of the same trial.
+
+    Attributes:
+        settings: (7,) physical settings walked.
+        ratings: (4,) the therapist's phase ratings 1..3 (PHASES order), None if not rated.
+        features: (4, 12) raw features of that measurement, None if not kept.
+    """
+
+    settings: np.ndarray
+    ratings: np.ndarray | None = None
+    features: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
 class StepContext:
     """What a strategy sees at one step of a trial.
 
@@ -132,6 +148,11 @@ class StepContext:
         step_index: 0 for the first recommendation of a trial.
         observations: optional named observations (e.g. therapist notes scored 0..1) for
             strategies that use them (heuristic baselines); the paper law ignores them.
+        ratings: (4,) the therapist's ratings 1..3 of the current measurement (PHASES order),
+            None when not (yet) rated.
+        history: the trial's earlier measured states, oldest first, without the current one
+            (empty for a first step or a caller that does not keep them; strategies that use it
+            must work without it).
     """
 
     features: np.ndarray
@@ -140,6 +161,8 @@ class StepContext:
     bounds: Bounds | None = None
     step_index: int = 0
     observations: Mapping[str, float] | None = None
+    ratings: np.ndarray | None = None
+    history: tuple[Visit, ...] = ()
 
 
 @runtime_checkable

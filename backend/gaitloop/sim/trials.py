@@ -14,7 +14,7 @@ judged the gait physiological (for APT), and the independent ground-truth index 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +34,7 @@ from .therapist import VirtualTherapist, is_physiological, view_walk
 # about D ≈ 1, i.e. before any single fault is obvious).
 OBSERVATION_THRESHOLD = 0.8
 
-__all__ = ["TrialStep", "TrialResult", "calibration", "run_trial", "summarise", "make_context"]
+__all__ = ["TrialResult", "TrialStep", "calibration", "make_context", "run_trial", "summarise"]
 
 
 @dataclass
@@ -75,12 +75,17 @@ class TrialResult:
         return None
 
 
-def make_context(features, settings, step_index, observations, locked=(), bounds=None):
-    """A core ``StepContext``; ``observations`` maps Table VI observation → salience 0..1."""
-    from gaitloop.core.control import StepContext  # noqa: PLC0415
+def make_context(features, settings, step_index, observations, locked=(), bounds=None,
+                 ratings=None, history=()):
+    """A core ``StepContext``; ``observations`` maps Table VI observation → salience 0..1,
+    ``ratings`` are the therapist's ratings of the current walk and ``history`` the trial's
+    earlier visits (core ``Visit``: settings, ratings, features), oldest first."""
+    from gaitloop.core.control import StepContext
 
     return StepContext(features=features, settings=settings, locked=frozenset(locked),
-                       bounds=bounds, step_index=step_index, observations=observations)
+                       bounds=bounds, step_index=step_index, observations=observations,
+                       ratings=None if ratings is None else np.asarray(ratings).copy(),
+                       history=tuple(history))
 
 
 def run_trial(
@@ -94,10 +99,13 @@ def run_trial(
     walk_rng: np.random.Generator | None = None,
 ) -> TrialResult:
     """Run one closed-loop trial (see module docstring)."""
+    from gaitloop.core.control import Visit
+
     rng = walk_rng or np.random.default_rng(np.random.SeedSequence([seed, 11]))
     u = scenario_settings(subject, scenario)
     plant = VirtualLokomat(subject, u, seed=seed)
     result = TrialResult(subject.code, scenario.number, recommender.name)
+    visits: list = []  # the trial's earlier measured states (core Visit), given to the strategy
     for index in range(cap + 1):
         plant.set_settings(u)
         rec = plant.record(TRANSIENT_S + RATED_S)
@@ -108,7 +116,9 @@ def run_trial(
         result.steps.append(step)
         if index == cap:
             break
-        ctx = make_context(x, u.copy(), index, therapist.observation_salience(view, OBSERVATION_THRESHOLD))
+        ctx = make_context(x, u.copy(), index, therapist.observation_salience(view, OBSERVATION_THRESHOLD),
+                           ratings=ratings, history=visits)
+        visits.append(Visit(u.copy(), np.asarray(ratings).copy(), np.asarray(x).copy()))
         rec_ = recommender.recommend(ctx)
         step.confidence = getattr(rec_, "confidence", None)
         step.unsure = getattr(rec_, "unsure", None)

@@ -1,0 +1,232 @@
+"""The trained parts of the forward-sensitivity strategy (issue 9): the forward model of scaled
+features from settings, the strategy's configuration, ensemble members, the stored bundle, and
+:func:`train_forward`. The strategy itself is :mod:`gaitloop.core.forward`.
+
+Per phase, fitted on the data-collection study (one row per condition)::
+
+    x_i = a_subject(i) + J0 (s̃_i − s̃_ref) + Q (s̃_i − s̃_ref)²        (48 scaled features)
+
+with subject fixed effects a (removed by within-subject centring: the subject's own gait is unknown
+at test time and comes from the anchoring measurement), a linear term J0 (48 × 7) and a
+per-setting quadratic term Q (48 × 7); Table VIII varies settings one (or two) at a time, so cross
+terms are not identifiable and are not fitted. Ridge penalty ``l2`` on standardised columns.
+J(s̃) = J0 + 2 Q diag(s̃ − s̃_ref) = ∂x/∂s̃ (the paper's Remark 1 allows any steady-state model).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .reward import RewardModel
+from .settings import N_SETTINGS, normalise
+
+__all__ = ["ForwardBundle", "ForwardConfig", "ForwardMember", "ForwardModel", "fit_forward",
+           "train_forward"]
+
+
+@dataclass(frozen=True)
+class ForwardModel:
+    """x ≈ a_subject + J0 (s̃ − ref) + Q (s̃ − ref)² on stacked scaled features (48)."""
+
+    ref: np.ndarray  # (7,) normalised reference settings
+    J0: np.ndarray  # (48, 7)
+    Q: np.ndarray  # (48, 7)
+    l2: float = 1.0
+    r2: float | None = None  # within-subject R² on the training data (diagnostic)
+
+    def f(self, s_norm: np.ndarray) -> np.ndarray:
+        d = np.asarray(s_norm, dtype=float) - self.ref
+        return d @ self.J0.T + (d * d) @ self.Q.T
+
+    def jacobian(self, s_norm: np.ndarray) -> np.ndarray:
+        """∂x/∂s̃ at s̃: (48, 7)."""
+        d = np.asarray(s_norm, dtype=float) - self.ref
+        return self.J0 + 2.0 * self.Q * d[None, :]
+
+    def predict_from(self, x_now: np.ndarray, s_now: np.ndarray, s_new: np.ndarray) -> np.ndarray:
+        """Anchored prediction: x_now (48,) + f(s_new) − f(s_now)."""
+        return np.asarray(x_now).reshape(-1) + self.f(s_new) - self.f(s_now)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"ref": self.ref.tolist(), "J0": self.J0.tolist(), "Q": self.Q.tolist(),
+                "l2": float(self.l2), "r2": self.r2}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ForwardModel:
+        return cls(np.asarray(d["ref"], float), np.asarray(d["J0"], float),
+                   np.asarray(d["Q"], float), float(d.get("l2", 1.0)), d.get("r2"))
+
+
+def fit_forward(
+    X: np.ndarray, s_norm: np.ndarray, subject: Sequence[str], *, l2: float = 1.0
+) -> ForwardModel:
+    """Ridge fit of the forward model with subject fixed effects.
+
+    Args:
+        X: (N, 48) stacked scaled features, one row per condition.
+        s_norm: (N, 7) normalised settings.
+        subject: (N,) subject codes (the fixed effects).
+        l2: ridge penalty on standardised design columns (relative to N).
+    """
+    X = np.asarray(X, dtype=float).reshape(len(s_norm), -1)
+    S = np.asarray(s_norm, dtype=float)
+    subj = np.asarray(subject)
+    ref = S.mean(axis=0)
+    D = S - ref
+    Z = np.hstack([D, D * D])
+    Zc, Xc = Z.copy(), X.copy()
+    for code in np.unique(subj):
+        m = subj == code
+        Zc[m] -= Zc[m].mean(axis=0)
+        Xc[m] -= Xc[m].mean(axis=0)
+    sd = Zc.std(axis=0)
+    sd[sd < 1e-12] = 1.0
+    Zs = Zc / sd
+    n = Zs.shape[0]
+    A = Zs.T @ Zs + l2 * n * 1e-2 * np.eye(Zs.shape[1])
+    B = np.linalg.solve(A, Zs.T @ Xc) / sd[:, None]  # (14, 48)
+    resid = Xc - Zc @ B
+    r2 = float(1.0 - (resid**2).sum() / max((Xc**2).sum(), 1e-12))
+    return ForwardModel(ref, B[:N_SETTINGS].T.copy(), B[N_SETTINGS:].T.copy(), float(l2), r2)
+
+
+@dataclass(frozen=True)
+class ForwardConfig:
+    """Tunable choices of the forward strategy (see module docstring)."""
+
+    margin: float = 0.1
+    min_gain: float = 0.05
+    cap: float = 0.25
+    step_cost: float = 0.02
+    max_steps: tuple[int, ...] = (2, 2, 2, 2, 2, 2, 3)  # per setting, SETTINGS order; BWS 3 × 5 kg
+    min_steps: tuple[int, ...] = (1, 1, 1, 1, 1, 1, 2)  # BWS: at least 10 kg or not at all
+    unsure_below: float = 0.6
+    l2: float = 1.0
+    bagging: bool = False  # choose on the mean over the main model and the members
+    # when the ensemble is unsure of a proposed step: "none" (propose it, flagged unsure) or
+    # "mean_reversion" (propose the step towards the training population's mean IPG instead)
+    unsure_fallback: str = "none"
+    # per-subject adaptation from the trial's ratings (core.forward_adapt); inert without ratings
+    adapt: bool = True
+    stop_when_rated: bool = True  # stop when the therapist rated all four phases 3
+    revert_drop: int = 1  # undo the last step when the ratings sum fell by ≥ this (0: never)
+    no_revisit: bool = True  # never propose settings already visited in this trial
+    offset_prior: float = 2.0  # shrinkage of the per-phase reward offset (pseudo-visits)
+    keep_weight: float = 1.0  # penalty per unit of predicted drop of a phase rated 3
+    # when no candidate gains ≥ min_gain but the ratings are not all 3: "stop" or "mean_reversion"
+    stuck_fallback: str = "stop"
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["max_steps"], d["min_steps"] = list(self.max_steps), list(self.min_steps)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ForwardConfig:
+        kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
+        for k in ("max_steps", "min_steps"):
+            if k in kw:
+                kw[k] = tuple(int(v) for v in kw[k])
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class ForwardMember:
+    """One model of the ensemble: reward models + forward model on the shared scaler."""
+
+    rewards: tuple[RewardModel, ...]
+    forward: ForwardModel
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rewards": [r.to_dict() for r in self.rewards], "forward": self.forward.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ForwardMember:
+        return cls(tuple(RewardModel.from_dict(r) for r in d["rewards"]),
+                   ForwardModel.from_dict(d["forward"]))
+
+
+@dataclass(frozen=True)
+class ForwardBundle:
+    """What the forward strategy stores in a TrainedModel (``TrainedModel.forward``)."""
+
+    forward: ForwardModel
+    config: ForwardConfig = field(default_factory=ForwardConfig)
+    members: tuple[ForwardMember, ...] = ()
+    meta: dict[str, Any] = field(default_factory=dict)
+    rewards: tuple[RewardModel, ...] | None = None  # own reward models (None: the model's)
+    levels: int | None = None  # their rating scale S (None: the model's)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"forward": self.forward.to_dict(), "config": self.config.to_dict(),
+                "members": [m.to_dict() for m in self.members], "meta": dict(self.meta),
+                "rewards": None if self.rewards is None else [r.to_dict() for r in self.rewards],
+                "levels": self.levels}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ForwardBundle:
+        rw = d.get("rewards")
+        return cls(ForwardModel.from_dict(d["forward"]), ForwardConfig.from_dict(d.get("config", {})),
+                   tuple(ForwardMember.from_dict(m) for m in d.get("members", [])),
+                   dict(d.get("meta", {})),
+                   None if rw is None else tuple(RewardModel.from_dict(r) for r in rw),
+                   None if d.get("levels") is None else int(d["levels"]))
+
+
+def train_forward(
+    dataset: Any,
+    model: Any,
+    *,
+    members: int = 8,
+    seed: int = 0,
+    config: ForwardConfig | None = None,
+    levels: int | None = 3,
+) -> Any:
+    """``model`` (a TrainedModel from ``train_model`` on ``dataset``) with a forward bundle:
+    the forward model on all subjects and ``members`` bootstrap-over-subjects members (reward
+    models refitted on the resampled subjects with the same scaler and hyperparameters).
+
+    ``levels``: rating scale S of the strategy's reward models (default 3: on the simulated study
+    the S = 2 reward models of HS and TO collapse to constants, docs/recommender.md); None uses
+    the model's own reward models and S."""
+    from .model import fit_rewards, fitter_for, unique_conditions
+
+    config = config or ForwardConfig()
+    X = model.scale(dataset.features)
+    rows = unique_conditions(dataset)
+
+    hyper = model.hyper if levels is None else replace(model.hyper, levels=int(levels))
+    cache: dict[int, Any] = {}
+    own = None
+    if levels is not None and int(levels) != model.hyper.levels:
+        f0 = fitter_for(cache, hyper.levels, X.shape[2], len(dataset), hyper.eps)
+        own = tuple(fit_rewards(X, dataset.ratings, hyper, f0))
+    main = fit_forward(X[rows].reshape(rows.size, -1), normalise(dataset.settings[rows]),
+                       dataset.subject[rows], l2=config.l2)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 909]))
+    subjects = np.unique(dataset.subject)
+    out = []
+    for _ in range(members):
+        pick = rng.choice(subjects, subjects.size, replace=True)
+        idx = np.concatenate([np.flatnonzero(dataset.subject == s) for s in pick])
+        # forward fit: relabel duplicated subjects so each copy is its own fixed effect
+        r_idx = np.concatenate([np.intersect1d(np.flatnonzero(dataset.subject == s), rows)
+                                for s in pick])
+        labels = np.concatenate([[f"{s}#{i}"] * np.intersect1d(np.flatnonzero(dataset.subject == s),
+                                                              rows).size for i, s in enumerate(pick)])
+        fwd = fit_forward(X[r_idx].reshape(r_idx.size, -1), normalise(dataset.settings[r_idx]),
+                          labels, l2=config.l2)
+        fitter = fitter_for(cache, hyper.levels, X.shape[2], idx.size, hyper.eps)
+        rw = fit_rewards(X[idx], dataset.ratings[idx], hyper, fitter)
+        out.append(ForwardMember(tuple(rw), fwd))
+    _, first = np.unique(dataset.subject, return_index=True)
+    mean_ipg = dataset.physiological_of_rows()[first].mean(axis=0)
+    bundle = ForwardBundle(main, config, tuple(out), {"members": members, "seed": seed,
+                                                     "forward_r2": main.r2,
+                                                     "mean_settings": mean_ipg.tolist()},
+                           own, None if own is None else hyper.levels)
+    return replace(model, forward=bundle)

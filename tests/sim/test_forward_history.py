@@ -1,0 +1,125 @@
+"""Per-subject adaptation of the forward strategy from the trial's ratings (issue 9)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gaitloop.core.control import StepContext, Visit
+from gaitloop.core.forward import ForwardConfig, ForwardRecommender, _gains, _Trial
+from gaitloop.core.forward_adapt import rating_residuals, revert_target, subject_offsets
+from gaitloop.core.settings import SETTING_KEYS
+from gaitloop.sim.protocols import SCENARIOS, scenario_settings
+from gaitloop.sim.therapist import VirtualTherapist, sample_raters
+from gaitloop.sim.trials import run_trial
+
+
+class _Spy:
+    """Records every context and stops after ``n`` steps (a fixed one-step proposal)."""
+
+    name = "spy"
+
+    def __init__(self, n: int) -> None:
+        self.n, self.seen = n, []
+
+    def recommend(self, ctx):
+        from gaitloop.core.control import step_recommendation
+
+        self.seen.append(ctx)
+        if len(self.seen) > self.n:
+            return step_recommendation(ctx, None, 0, strategy=self.name)
+        d = 1 if len(self.seen) % 2 else -1
+        return step_recommendation(ctx, "hip_rom", d, fallbacks=[("hip_rom", -d)], strategy=self.name)
+
+
+def test_the_trial_history_reaches_the_strategy(trained) -> None:
+    study = trained[0]
+    s = study.subjects[0]
+    th = VirtualTherapist(sample_raters(1, np.random.default_rng(0))[0], np.random.default_rng(1))
+    spy = _Spy(3)
+    res = run_trial(s, SCENARIOS[1], spy, th, seed=5, cap=10)
+    assert len(spy.seen) == 4
+    for i, ctx in enumerate(spy.seen):
+        assert np.array_equal(ctx.ratings, res.steps[i].ratings)
+        assert len(ctx.history) == i
+        for j, v in enumerate(ctx.history):
+            assert np.allclose(v.settings, res.steps[j].settings)
+            assert np.array_equal(v.ratings, res.steps[j].ratings)
+            assert v.features.shape == (4, 12)
+            assert np.allclose(v.features, spy.seen[j].features)
+
+
+def test_a_phase_rated_3_is_not_chased() -> None:
+    r_now = np.array([2.0, 2.0, 2.0, 2.0])
+    # candidate 0 raises only phase 0 (already rated 3); candidate 1 raises phase 3 (rated 2)
+    r_c = np.array([[3.0, 2.0, 2.0, 2.0], [2.0, 2.0, 2.0, 2.6]])
+    cfg = ForwardConfig()
+    done = _Trial(np.array([True, False, False, False]))
+    g = _gains(r_now, r_c, cfg, 2.5, done, np.zeros(4))
+    assert g[0] == 0.0 and g[1] > 0.5
+    # a predicted drop of a phase rated 3 is paid for
+    g2 = _gains(r_now, np.array([[1.5, 2.0, 2.0, 2.3]]), cfg, 2.5, done, np.zeros(4))
+    assert g2[0] == pytest.approx(0.3 - cfg.keep_weight * 0.5)
+    # without ratings the old utility counts phase 0's rise
+    assert _gains(r_now, r_c, cfg, 2.5, _Trial(), np.zeros(4))[0] > 0.4
+
+
+def test_offsets_follow_the_observed_ratings() -> None:
+    assert np.allclose(rating_residuals(np.array([1.0, 2.0, 3.2, 2.9]), np.array([2, 2, 3, 1]), 3),
+                       [0.5, 0.0, 0.0, -1.4])
+    ctx = StepContext(features=np.zeros((4, 12)), settings=np.zeros(7), ratings=np.array([3, 3, 3, 1]),
+                      history=(Visit(np.zeros(7), np.array([3, 3, 3, 1]), np.zeros((4, 12))),))
+    b = subject_offsets(ctx, lambda f: np.array([2.0, 3.0, 2.6, 2.0]), 3, prior=2.0)
+    assert np.allclose(b, [0.5 * 2 / 4, 0.0, 0.0, -0.5 * 2 / 4])
+
+
+def _visit_ctx(study, ds, ratings_then, ratings_now):
+    s = study.subjects[0]
+    a = scenario_settings(s, SCENARIOS[0])
+    b = a.copy()
+    b[SETTING_KEYS.index("knee_rom")] += 6.0
+    hist = (Visit(a, np.array(ratings_then), ds.features[0]),)
+    return a, b, StepContext(features=ds.features[1], settings=b, ratings=np.array(ratings_now),
+                             history=hist)
+
+
+def test_a_step_that_lowered_the_ratings_is_reverted_and_not_proposed_again(trained) -> None:
+    study, ds, model = trained
+    a, b, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [2, 1, 2, 1])
+    assert np.allclose(revert_target(ctx, 1), a)
+    rec = ForwardRecommender(model).recommend(ctx)
+    assert not rec.stop and np.allclose(rec.proposed, a) and rec.setting == "knee_rom"
+    # back at a: b is not proposed again, and the revert is not itself reverted
+    back = StepContext(features=ds.features[0], settings=a, ratings=np.array([2, 1, 2, 1]),
+                       history=ctx.history + (Visit(b, np.array([2, 1, 2, 1]), ds.features[1]),))
+    assert revert_target(back, 1) is None
+    for _ in range(2):
+        nxt = ForwardRecommender(model).recommend(back)
+        assert nxt.stop or not np.allclose(nxt.proposed, b)
+    # with revert off the same context does not go back
+    off = ForwardRecommender(model, replace(model.forward.config, revert_drop=0)).recommend(ctx)
+    assert off.stop or not np.allclose(off.proposed, a)
+
+
+def test_stop_when_the_therapist_rated_all_four_3(trained) -> None:
+    study, ds, model = trained
+    _, _, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [3, 3, 3, 3])
+    rec = ForwardRecommender(model).recommend(ctx)
+    assert rec.stop and rec.reason == "converged"
+    # one phase below 3 after all four were 3: no stop, the last step is undone
+    _, _, worse = _visit_ctx(study, ds, [3, 3, 3, 3], [3, 3, 3, 2])
+    assert not ForwardRecommender(model).recommend(worse).stop
+
+
+def test_old_contexts_without_history_still_work(trained) -> None:
+    study, ds, model = trained
+    u = scenario_settings(study.subjects[0], SCENARIOS[3])
+    old = StepContext(features=ds.features[3], settings=u)
+    a = ForwardRecommender(model).recommend(old)
+    b = ForwardRecommender(model, replace(model.forward.config, adapt=False)).recommend(
+        replace(old, ratings=np.array([2, 2, 2, 2])))
+    assert (a.setting, a.direction, a.stop, a.confidence) == (b.setting, b.direction, b.stop,
+                                                              b.confidence)
+    assert np.allclose(a.proposed, b.proposed)
