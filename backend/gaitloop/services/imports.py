@@ -1,6 +1,10 @@
 """Import an exported study (the data package zip of :mod:`gaitloop.services.exports`) into an
 empty database.
 
+Columns, types and the table order come from the export's schema
+(:mod:`gaitloop.services.export_schema`, read through :mod:`.export_csv`), the signal files'
+format from :mod:`.export_signals` — the same definitions the exporter writes with.
+
 "Empty" means no subjects, sessions or models (accounts may exist). People become inactive
 accounts named by their code (``P01``; ``P01-imported`` if that username is taken) that nobody can
 sign in as. Rows are inserted in export order so that exporting the imported database again gives
@@ -25,7 +29,6 @@ from sqlalchemy.orm import Session
 
 from gaitloop.core.features import FEATURE_NAMES
 from gaitloop.core.settings import SETTING_KEYS
-from gaitloop.core.signals import Recording as SignalRecording
 from gaitloop.db.models import (
     Condition,
     ModelVersion,
@@ -39,14 +42,10 @@ from gaitloop.db.models import (
 )
 from gaitloop.services import audit
 from gaitloop.services.accounts import hash_password
-from gaitloop.services.exports import (
-    FIXED_KEYS,
-    FORMAT,
-    PHASE_CODES,
-    TABLE_ORDER,
-    map_raters,
-    read_csv_table,
-)
+from gaitloop.services.export_csv import read_csv_table
+from gaitloop.services.export_schema import FIXED_KEYS, FORMAT, PHASE_CODES, TABLE_ORDER
+from gaitloop.services.export_signals import read_signal_csv, signal_path
+from gaitloop.services.export_tables import map_raters
 from gaitloop.services.recording_store import encode_recording
 
 __all__ = ["ImportError_", "import_package", "read_package"]
@@ -83,13 +82,6 @@ def read_package(source: str | Path | bytes) -> tuple[dict[str, list[dict[str, A
 
 def _when(v: str | None) -> datetime | None:
     return datetime.fromisoformat(v) if v else None
-
-
-def _signal(text: str, rate: float) -> SignalRecording:
-    lines = text.splitlines()
-    names = lines[0].split(";")
-    data = np.loadtxt(lines[2:], delimiter=";", ndmin=2)
-    return SignalRecording(rate, {n: data[:, i] for i, n in enumerate(names) if n != "time"})
 
 
 def import_package(db: Session, source: str | Path | bytes, actor: Any = "import") -> dict[str, int]:
@@ -163,9 +155,9 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
                         "per_leg": legs, "n_cycles": {"left": c["n_cycles_left"],
                                                       "right": c["n_cycles_right"]},
                         "skip_s": c["skip_s"]}
-        text = signals.get(f"signals/condition-{c['condition']:05d}.csv")
+        text = signals.get(signal_path(c["condition"]))
         if text is not None:
-            enc = encode_recording(_signal(text, c["sample_rate"]))
+            enc = encode_recording(read_signal_csv(text, c["sample_rate"]))
             if enc.sha256 != c["sha256"]:
                 raise ImportError_(f"condition {c['condition']}: signal file does not match its "
                                    "SHA-256")

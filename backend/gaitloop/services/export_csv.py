@@ -1,0 +1,69 @@
+"""The CSV form of the export's tables, both ways.
+
+Cells by Table Schema type: empty = missing; ``object``/``array`` as compact JSON (sorted keys);
+``boolean`` as ``true``/``false``; ``number`` as Python's shortest round-trip ``repr`` of the
+float; ``integer`` in decimal. Columns and types come from
+:data:`~gaitloop.services.export_schema.TABLES`, so :func:`read_csv_table` inverts
+:func:`csv_text` exactly.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Iterable
+from typing import Any
+
+from gaitloop.services.export_schema import TABLES
+
+__all__ = ["csv_text", "read_csv_table"]
+
+
+def _cell(v: Any, ftype: str) -> str:
+    if v is None:
+        return ""
+    if ftype in ("object", "array"):
+        return json.dumps(v, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    if ftype == "boolean":
+        return "true" if v else "false"
+    if ftype == "number":
+        return repr(float(v))
+    if ftype == "integer":
+        return str(int(v))
+    return str(v)
+
+
+def csv_text(table: str, rows: Iterable[dict[str, Any]]) -> str:
+    """``table``'s rows as CSV text: a header of its columns, one line per row."""
+    fields = TABLES[table]["fields"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([f.name for f in fields])
+    for r in rows:
+        w.writerow([_cell(r.get(f.name), f.type) for f in fields])
+    return buf.getvalue()
+
+
+def _parse(v: str, ftype: str) -> Any:
+    if v == "":
+        return None
+    if ftype in ("object", "array"):
+        return json.loads(v)
+    if ftype == "boolean":
+        return v in ("true", "True", "TRUE", "1")
+    if ftype == "number":
+        return float(v)
+    if ftype == "integer":
+        return int(v)
+    return v
+
+
+def read_csv_table(table: str, text: str) -> list[dict[str, Any]]:
+    """Typed rows of one exported table (the inverse of :func:`csv_text`)."""
+    types = {f.name: f.type for f in TABLES[table]["fields"]}
+    rd = csv.DictReader(io.StringIO(text))
+    missing = [c for c in types if c not in (rd.fieldnames or [])]
+    if missing:
+        raise ValueError(f"{table}.csv: missing column(s) {', '.join(missing)}")
+    return [{k: _parse(r[k], t) for k, t in types.items()} for r in rd]

@@ -1,0 +1,93 @@
+"""The export as files: the Frictionless Data Package zip and the JSON form.
+
+The zip holds one CSV per table (:mod:`.export_csv`) in :data:`TABLE_ORDER`, optionally the
+signal files (:mod:`.export_signals`), and ``datapackage.json`` — a ``tabular-data-package``
+descriptor whose resources carry each table's Table Schema from
+:data:`~gaitloop.services.export_schema.TABLES`, and whose ``gaitloop`` property records the
+format, the software version, the filter and the signal files.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from gaitloop import __version__
+from gaitloop.db.models import Recording
+from gaitloop.services import tidy
+from gaitloop.services.export_csv import csv_text
+from gaitloop.services.export_schema import FORMAT, TABLE_ORDER, TABLES
+from gaitloop.services.export_signals import signal_csv, signal_path
+from gaitloop.services.export_tables import ExportTables
+
+__all__ = ["datapackage", "to_json", "to_zip_bytes", "write_zip"]
+
+
+def datapackage(tables: ExportTables, signals: Sequence[str] = ()) -> dict[str, Any]:
+    """The ``datapackage.json`` descriptor for ``tables`` and the zip's ``signals`` members."""
+    resources = []
+    for name in TABLE_ORDER:
+        spec = TABLES[name]
+        schema: dict[str, Any] = {"fields": [f.schema() for f in spec["fields"]],
+                                  "primaryKey": spec["primaryKey"]}
+        if spec.get("foreignKeys"):
+            schema["foreignKeys"] = spec["foreignKeys"]
+        resources.append({"name": name, "path": f"{name}.csv", "profile": "tabular-data-resource",
+                          "format": "csv", "mediatype": "text/csv", "encoding": "utf-8",
+                          "description": spec["description"], "schema": schema})
+    return {
+        "profile": "tabular-data-package",
+        "name": "gaitloop-study",
+        "title": "gaitloop study export",
+        "description": "Subjects, sessions, conditions with settings, per-phase features, "
+                       "ratings, models, trials and trial steps of a gaitloop study. "
+                       "Pseudonymous codes only. Signal files (signals/*.csv, semicolon-"
+                       "separated, a units row under the header) are listed under "
+                       "gaitloop.signals.",
+        "version": FORMAT,
+        "created": datetime.now(UTC).replace(microsecond=0).isoformat(),
+        "licenses": [{"name": "other-closed", "title": "Study data: terms set by the study"}],
+        "resources": resources,
+        "gaitloop": {"format": FORMAT, "software": f"gaitloop {__version__}",
+                     "filter": tables.filter, "signals": list(signals),
+                     "tidy_format": tidy.FORMAT_VERSION},
+    }
+
+
+def to_json(tables: ExportTables) -> str:
+    """All tables as one JSON document (format, filter, rows per table)."""
+    return json.dumps({"format": FORMAT, "filter": tables.filter,
+                       "tables": {n: tables.rows[n] for n in TABLE_ORDER}},
+                      sort_keys=True, ensure_ascii=False, indent=1)
+
+
+def to_zip_bytes(db: Session, tables: ExportTables, signals: bool = False) -> bytes:
+    """The data package zip in memory (see :func:`write_zip`)."""
+    buf = io.BytesIO()
+    write_zip(db, tables, buf, signals=signals)
+    return buf.getvalue()
+
+
+def write_zip(db: Session, tables: ExportTables, target: Any, signals: bool = False) -> None:
+    """Write the data package zip to a path or binary file object (with ``signals``: a signal
+    file per condition whose recording holds samples, read from ``db``)."""
+    sig_names: list[str] = []
+    with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        if signals:
+            for cond, rec_id in sorted(tables.recordings.items()):
+                row = db.get(Recording, rec_id)
+                if row is None or row.n_samples == 0:
+                    continue
+                name = signal_path(cond)
+                zf.writestr(name, signal_csv(row), compresslevel=1)  # fast; text compresses well
+                sig_names.append(name)
+        for name in TABLE_ORDER:
+            zf.writestr(f"{name}.csv", csv_text(name, tables.rows[name]))
+        zf.writestr("datapackage.json", json.dumps(datapackage(tables, sig_names), indent=2,
+                                                   ensure_ascii=False))
