@@ -93,7 +93,7 @@ def cross_validate(
     progress: Progress | None = None,
     hyper: Hyperparameters | None = None,
     val_fraction: float = 0.2,
-    chunk_size: int = 5,
+    chunk_size: int = 2,
 ) -> dict[str, Any]:
     """Tables III, IV and V as mean/sd over ``splits`` random condition-wise splits.
 

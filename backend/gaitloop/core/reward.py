@@ -43,23 +43,28 @@ __all__ = [
 MIN_SAMPLES = 8
 """Fewest rating samples accepted by :func:`fit_reward_model`."""
 
+SOLVER_TOL = 1e-6
+"""Clarabel's gap (absolute and relative) and feasibility tolerance for eq. (5)."""
+
 SOLVER_OPTIONS: dict[str, Any] = {
     "direct_solve_method": "qdldl",
     "iterative_refinement_enable": False,
-    "tol_gap_abs": 1e-7,
-    "tol_gap_rel": 1e-7,
-    "tol_feas": 1e-7,
+    "tol_gap_abs": SOLVER_TOL,
+    "tol_gap_rel": SOLVER_TOL,
+    "tol_feas": SOLVER_TOL,
 }
-"""Clarabel settings of the fast path (single-threaded QDLDL, no iterative refinement, gap and
-feasibility tolerance 1e-7: far below the 1e-4 we verify against SCS, and it avoids the
-"almost solved" stalls at 1e-8 that nearly separable ratings produce)."""
+"""Clarabel settings of the fast path: single-threaded QDLDL, no iterative refinement, gap and
+feasibility tolerance 1e-6. Measured against 1e-7 on 24 cross-validation fits (N = 410): the
+objective moves by ≤ 2.3e-6 relative (S = 2) and ≤ 4e-7 (S = 3), 100× below the 1e-4 we verify
+against SCS, for 1–2 fewer interior-point iterations (8–10 % per fit; docs/performance.md).
+Tighter than 1e-8 is not reachable reliably: nearly separable ratings stall at "almost solved"."""
 
 RETRY_OPTIONS: dict[str, Any] = {
     "direct_solve_method": "qdldl",
     "iterative_refinement_enable": True,
-    "tol_gap_abs": 1e-7,
-    "tol_gap_rel": 1e-7,
-    "tol_feas": 1e-7,
+    "tol_gap_abs": SOLVER_TOL,
+    "tol_gap_rel": SOLVER_TOL,
+    "tol_feas": SOLVER_TOL,
     "max_iter": 400,
 }
 """Used once when the fast path does not return ``optimal``; failing again is an error."""
