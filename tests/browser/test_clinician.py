@@ -51,7 +51,7 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
     expect(page.get_by_test_id("answer-note")).to_contain_text("Logged: ✓ agree")
     rows = eventually(lambda: _responses(app_server, trial_id), lambda r: r[0][1] == "agree")
     assert rows[0][1] == "agree"
-    expect(page.locator(f'.tl-answer[data-step="0"][data-answer="agree"]')).to_have_count(1)
+    expect(page.locator('.tl-answer[data-step="0"][data-answer="agree"]')).to_have_count(1)
 
     # rate the gait of step 0 with the keyboard pads: a point on the timeline at 2+2+3+2 = 9
     page.locator("body").click(position={"x": 5, "y": 300})
@@ -105,8 +105,4 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
     assert state[0][0] == "finished"
     page.locator(".timeline-card").scroll_into_view_if_needed()
     screenshot(page, "clinician-timeline")
-
-    # the same screen on a 1024×768 tablet: nothing wider than the screen
-    page.set_viewport_size({"width": 1024, "height": 768})
-    assert page.evaluate("document.documentElement.scrollWidth") <= 1024
-    screenshot(page, "clinician-tablet")
+    # the 1024×768 tablet layout and the accessibility audit: test_accessibility.py

@@ -1,5 +1,6 @@
 """Researcher: model versions, retrain with a progress bar that reaches 100 %, activate; the
-evaluation and study views' states. Admin: users and roles."""
+evaluation and study views' states. Admin: users and roles. Both with the accessibility audit and
+the 1024×768 layout checks (tests/browser/a11y.py)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import re
 import pytest
 from playwright.sync_api import expect
 
+from tests.browser.a11y import audit, audit_both_sizes
 from tests.browser.conftest import eventually, query, screenshot, sign_in
 
 pytestmark = pytest.mark.browser
@@ -21,6 +23,7 @@ def test_researcher_retrains_and_sees_progress_reach_100(app_server, page) -> No
     expect(page.get_by_role("heading", name="Hyperparameters")).to_be_visible()
     expect(page.get_by_role("definition").first).to_be_visible()
     screenshot(page, "researcher-models")
+    audit(page, "researcher: models with details")
 
     page.get_by_label("Rating levels S").select_option("2")
     page.get_by_role("button", name="Retrain model").click()
@@ -31,6 +34,13 @@ def test_researcher_retrains_and_sees_progress_reach_100(app_server, page) -> No
     new = table.locator('tr[data-version="2"]')
     expect(new).to_be_visible()
     screenshot(page, "researcher-retrain")
+    audit_both_sizes(page, "researcher: models after a retrain", key={
+        "models table": table, "progress bar": bar, "job text": page.get_by_test_id("job-text"),
+    }, touch={
+        "retrain": page.get_by_role("button", name="Retrain model"),
+        "details/activate": table.get_by_role("button"),
+        "hyperparameter fields": page.get_by_role("form", name="Retrain").locator("input, select"),
+    }, shot="researcher-models-tablet")
     status = eventually(lambda: query(app_server, "SELECT status FROM models WHERE version = 2"),
                         lambda r: r and r[0][0] == "ready")
     assert status[0][0] == "ready"
@@ -45,6 +55,7 @@ def test_researcher_retrains_and_sees_progress_reach_100(app_server, page) -> No
     expect(page.get_by_role("heading", name="Evaluation (Tables III–V)")).to_be_visible()
     expect(page.get_by_test_id("eval-run")).to_be_enabled()
     screenshot(page, "researcher-evaluation")
+    audit(page, "researcher: evaluation, no results yet")
     page.get_by_role("link", name="Study").click()
     expect(page.get_by_role("heading", name="Study: Table VII and agreement")).to_be_visible()
     expect(page.get_by_test_id("table-vii").or_(page.get_by_text("No finished trials yet"))).to_be_visible()
@@ -70,4 +81,10 @@ def test_admin_creates_a_user_and_changes_the_role(app_server, page) -> None:  #
                       lambda r: r and r[0][0] == "clinician")
     assert role[0][0] == "clinician"
     screenshot(page, "admin-users")
+    audit_both_sizes(page, "admin: users", key={"user table": users}, touch={
+        "role selects": users.locator("select"),
+        "active switches": users.get_by_role("switch"),
+        "create": form.get_by_role("button", name="Create user"),
+        "sign out": page.get_by_role("button", name="Sign out"),
+    }, shot="admin-tablet")
     assert re.search("Administrator", page.get_by_test_id("who-role").inner_text())

@@ -10,6 +10,7 @@ import zipfile
 import pytest
 from playwright.sync_api import expect
 
+from tests.browser.a11y import audit, audit_both_sizes
 from tests.browser.conftest import screenshot, sign_in
 
 pytestmark = pytest.mark.browser
@@ -28,6 +29,13 @@ def test_evaluation_job_fills_tables_iii_to_v(app_server, page) -> None:  # type
     expect(page.get_by_test_id("table-v-2")).to_contain_text("Overall accuracy")
     expect(page.get_by_test_id("eval-summary")).to_contain_text("2 random 80/20 splits")
     screenshot(page, "researcher-evaluation-results")
+    audit_both_sizes(page, "researcher: evaluation results", key={
+        "progress bar": bar, "Table III": page.get_by_test_id("table-iii-2"),
+        "Table IV": page.get_by_test_id("table-iv"), "Table V": page.get_by_test_id("table-v-2"),
+    }, touch={
+        "run": page.get_by_test_id("eval-run"),
+        "fields": page.get_by_role("form", name="Evaluation").locator("input, select"),
+    }, shot="researcher-evaluation-tablet")
 
 
 def test_study_view_tables_downloads_and_replay(app_server, page) -> None:  # type: ignore[no-untyped-def]
@@ -40,6 +48,13 @@ def test_study_view_tables_downloads_and_replay(app_server, page) -> None:  # ty
     expect(ir).to_be_visible(timeout=60_000)
     expect(ir).to_contain_text("All phases")
     screenshot(page, "researcher-study-tables")
+    audit_both_sizes(page, "researcher: study tables", key={
+        "inter-rater table": ir,
+    }, touch={
+        "filter": page.get_by_role("button", name="Apply filter"),
+        "downloads": page.locator('[data-testid^="download-"]'),
+        "replay": page.get_by_test_id("replay-run"),
+    }, shot="researcher-study-tablet")
     href = page.get_by_test_id("download-zip").get_attribute("href")
     res = page.request.get(app_server.url + href)
     assert res.status == 200 and res.headers["content-type"] == "application/zip"
@@ -55,3 +70,4 @@ def test_study_view_tables_downloads_and_replay(app_server, page) -> None:  # ty
     page.get_by_test_id("replay-run").click()
     expect(page.get_by_test_id("study-replay")).to_contain_text(
         "No logged steps with a measurement to replay")
+    audit(page, "researcher: study, empty filter result and replay")

@@ -12,7 +12,7 @@ export function recCard(meta, handlers) {
   const body = h("div.rec-body", { "aria-live": "polite", "data-testid": "rec-body" });
   const answerButtons = Object.entries(ANSWER).map(([answer, a]) => h(`button.answer.answer-${answer}`, {
     type: "button", "aria-pressed": "false", dataset: { answer },
-    "aria-label": `${a.word === "agree" ? "Agree" : a.word === "disagree" ? "Disagree" : "Unsure"} with the recommendation`,
+    "aria-label": `${a.word === "agree" ? "Agree with" : a.word === "disagree" ? "Disagree with" : "Unsure about"} the recommendation`,
     onclick: () => handlers.onAnswer(current.index, answer, reason.value.trim()),
   }, h("span.sym", { "aria-hidden": "true" }, a.sym), a.word));
   const answerNote = h("p.small", { "data-testid": "answer-note", "aria-live": "polite" });
@@ -96,8 +96,7 @@ export function recCard(meta, handlers) {
     const up = rec.direction > 0;
     const applied = step.applied_settings !== null && step.applied_settings !== undefined;
     applyBtn.disabled = applied;
-    applyBtn.textContent = applied ? "Applied" : `Apply ${fmtValue(spec, to)}`;
-    applyBtn.setAttribute("aria-label", applied ? "Applied" : `Apply ${spec.label} ${fmtValue(spec, to)}`);
+    applyBtn.textContent = applied ? "Applied" : `Apply ${spec.label} ${fmtValue(spec, to)}`;
     body.replaceChildren(
       h("p.rec-main", { "data-testid": "rec-text" }, `${spec.label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`),
       h("p.rec-dir", `${arrow(rec.direction)} ${up ? "increase" : "decrease"} by one step (${spec.symbol}${up ? "↑" : "↓"})`),

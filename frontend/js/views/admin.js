@@ -59,7 +59,9 @@ export async function mount(root, ctx) {
         const self = u.id === ctx.me.id;
         const sel = h("select", { "aria-label": `Role of ${u.username}`, disabled: self, onchange: (e) => patch(u, { role: e.target.value }, e.target) },
           ROLES.map((r) => h("option", { value: r, selected: r === u.role }, r)));
-        const toggle = h("button", { type: "button", "aria-pressed": String(u.active), "aria-label": `${u.username} active`, disabled: self, onclick: (e) => patch(u, { active: !u.active }, e.currentTarget) }, u.active ? "✓ active" : "✗ inactive");
+        // a switch: on = the account may sign in; the symbol repeats the word, for sighted users only
+        const toggle = h("button", { type: "button", role: "switch", "aria-checked": String(u.active), "aria-label": `${u.username} ${u.active ? "active" : "inactive"}`, disabled: self, onclick: (e) => patch(u, { active: !u.active }, e.currentTarget) },
+          h("span", { "aria-hidden": "true" }, u.active ? "✓" : "✗"), u.active ? "active" : "inactive");
         return h("tr", { dataset: { username: u.username } }, h("th", { scope: "row" }, u.username, self ? h("span.small.muted", " (you)") : null), h("td", u.display_name),
           h("td", sel), h("td", toggle), h("td.small", fmtTime(u.created_at)));
       }))));

@@ -34,10 +34,10 @@ async function mountStart(root, ctx) {
 
   api.get("/trials?limit=15").then((trials) => {
     if (!trials.length) return clear(listBox, stateBlock("empty", "No trials yet", "Started trials appear here; running ones can be reopened."));
-    clear(listBox, h("table", h("thead", h("tr", ["Trial", "Subject", "Scenario", "State", "Started", ""].map((t) => h("th", { scope: "col" }, t)))),
+    clear(listBox, h("table", h("thead", h("tr", ["Trial", "Subject", "Scenario", "State", "Started", h("span.sr-only", "Open")].map((t) => h("th", { scope: "col" }, t)))),
       h("tbody", trials.map((t) => h("tr", h("td", `#${t.id}`), h("td", t.subject), h("td", t.scenario ?? "own"),
         h("td", t.state), h("td.small", fmtTime(t.started_at)),
-        h("td", h("a.button", { href: `#/trial/${t.id}`, "aria-label": `Open trial ${t.id}` }, t.state === "running" ? "Open" : "Review")))))));
+        h("td", h("a.button", { href: `#/trial/${t.id}`, "aria-label": `${t.state === "running" ? "Open" : "Review"} trial ${t.id}` }, t.state === "running" ? "Open" : "Review")))))));
   }, (err) => clear(listBox, stateBlock("error", "Trials could not be loaded", describe(err))));
 
   let subjects;

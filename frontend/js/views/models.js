@@ -66,7 +66,7 @@ export async function mount(root, ctx) {
   } }, h("div.form-grid", fields.map((f) => f.el), field("Strategy", strategy)),
   h("p.small.muted", "Empty fields take the documented defaults. Training uses all data-collection sessions."), error, h("div.row", trainBtn), progress.el);
 
-  root.append(h("div.grid-2",
+  root.append(h("div.grid-2.models-grid",
     h("div.stack", h("section.card", { "aria-labelledby": "models-title" }, h("h2", { id: "models-title" }, "Model versions"), listBox),
       h("section.card", { "aria-labelledby": "train-title" }, h("h2", { id: "train-title" }, "Retrain"), form)),
     h("section.card", { "aria-labelledby": "detail-title" }, h("h2", { id: "detail-title" }, "Version details"), detailBox)));
@@ -82,14 +82,14 @@ export async function mount(root, ctx) {
       clear(listBox, stateBlock("empty", "No model yet", "Train the first version from the collected ratings with Retrain below."));
       return;
     }
-    clear(listBox, h("table", { "data-testid": "models-table" }, h("thead", h("tr", ["Version", "Status", "Strategy", "Created", "Mean train accuracy", ""].map((t) => h("th", { scope: "col" }, t)))),
+    clear(listBox, h("table", { "data-testid": "models-table" }, h("thead", h("tr", ["Version", "Status", "Strategy", "Created", "Mean train accuracy", h("span.sr-only", "Actions")].map((t) => h("th", { scope: "col" }, t)))),
       h("tbody", models.map((m) => h("tr", { class: selected === m.id ? "highlight" : null, dataset: { version: String(m.version) } },
         h("td", h("strong", `v${m.version}`), " ", m.active ? h("span.badge.badge-active", "active") : null),
         h("td", h(`span.badge.${m.status === "ready" ? "badge-muted" : "badge-failed"}`, m.status)),
         h("td", m.strategy), h("td.small", fmtTime(m.created_at)),
         h("td.small", keyMetric(m.metrics)),
-        h("td.row", h("button", { type: "button", onclick: () => showDetail(m.id), "aria-label": `Details of v${m.version}` }, "Details"),
-          !m.active && m.status === "ready" ? h("button.primary", { type: "button", "aria-label": `Activate v${m.version}`, onclick: (e) => activate(e.currentTarget, m) }, "Activate") : null))))));
+        h("td", h("div.row", h("button", { type: "button", onclick: () => showDetail(m.id), "aria-label": `Details of v${m.version}` }, "Details"),
+          !m.active && m.status === "ready" ? h("button.primary", { type: "button", "aria-label": `Activate v${m.version}`, onclick: (e) => activate(e.currentTarget, m) }, "Activate") : null)))))));
   }
 
   /** The mean of the training accuracies over phases (or the first number found). */

@@ -31,8 +31,8 @@ async function mountSubjects(root, ctx) {
   try {
     const subjects = await api.get("/subjects");
     if (!subjects.length) return clear(list, stateBlock("empty", "No subjects yet", "Register the first subject with the form beside this list."));
-    clear(list, h("div.subject-list", subjects.map((s) => h("a.button.subject-btn", { href: `#/collect/subject/${s.id}`, "aria-label": `Subject ${s.code}, ${bodyText(s)}` },
-      h("span.code", s.code), h("span.body", bodyText(s)), h("span.body", s.physiological_settings ? "IPG known" : "IPG not recorded")))));
+    clear(list, h("div.subject-list", subjects.map((s) => h("a.button.subject-btn", { href: `#/collect/subject/${s.id}` },
+      h("span.sr-only", "Subject "), h("span.code", s.code), " ", h("span.body", bodyText(s)), " ", h("span.body", s.physiological_settings ? "IPG known" : "IPG not recorded")))));
   } catch (err) {
     clear(list, stateBlock("error", "Subjects could not be loaded", describe(err)));
   }
@@ -71,9 +71,9 @@ async function mountSubject(root, ctx, subjectId) {
   h("h3", "IPG settings"), subject.physiological_settings ? null : h("p.form-error", "The IPG of this subject is not recorded: tune it on the robot and enter it here."),
   ipg.el, h("label", { for: "hardware-notes" }, "Hardware notes (optional)"), notes, error, start);
   const list = sessions.length
-    ? h("table", h("thead", h("tr", ["Session", "Started", "Status", ""].map((t) => h("th", { scope: "col" }, t)))),
+    ? h("table", h("thead", h("tr", ["Session", "Started", "Status", h("span.sr-only", "Open")].map((t) => h("th", { scope: "col" }, t)))),
       h("tbody", sessions.map((s) => h("tr", h("td", `#${s.id}`), h("td.small", fmtTime(s.started_at)), h("td", s.status),
-        h("td", h("a.button", { href: `#/collect/session/${s.id}`, "aria-label": `Open session ${s.id}` }, s.status === "open" ? "Continue" : "Review"))))))
+        h("td", h("a.button", { href: `#/collect/session/${s.id}`, "aria-label": `${s.status === "open" ? "Continue" : "Review"} session ${s.id}` }, s.status === "open" ? "Continue" : "Review"))))))
     : stateBlock("empty", "No sessions yet", "Start the first data-collection session with the form.");
   root.append(h("p", h("a", { href: "#/collect" }, "← All subjects")),
     h("div.grid-2", h("section.card", { "aria-labelledby": "subject-title" }, h("h2", { id: "subject-title" }, `Subject ${subject.code}`), h("p.muted", bodyText(subject)),
