@@ -89,14 +89,15 @@ def test_a_step_that_lowered_the_ratings_is_reverted_and_not_proposed_again(trai
     study, ds, model = trained
     a, b, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [2, 1, 2, 1])
     assert np.allclose(revert_target(ctx, 1), a)
-    rec = ForwardRecommender(model).recommend(ctx)
+    revert = ForwardRecommender(model, replace(model.forward.config, revert_drop=1))
+    rec = revert.recommend(ctx)
     assert not rec.stop and np.allclose(rec.proposed, a) and rec.setting == "knee_rom"
     # back at a: b is not proposed again, and the revert is not itself reverted
     back = StepContext(features=ds.features[0], settings=a, ratings=np.array([2, 1, 2, 1]),
                        history=ctx.history + (Visit(b, np.array([2, 1, 2, 1]), ds.features[1]),))
     assert revert_target(back, 1) is None
     for _ in range(2):
-        nxt = ForwardRecommender(model).recommend(back)
+        nxt = revert.recommend(back)
         assert nxt.stop or not np.allclose(nxt.proposed, b)
     # with revert off the same context does not go back
     off = ForwardRecommender(model, replace(model.forward.config, revert_drop=0)).recommend(ctx)
@@ -108,7 +109,7 @@ def test_stop_when_the_therapist_rated_all_four_3(trained) -> None:
     _, _, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [3, 3, 3, 3])
     rec = ForwardRecommender(model).recommend(ctx)
     assert rec.stop and rec.reason == "converged"
-    # one phase below 3 after all four were 3: no stop, the last step is undone
+    # one phase below 3: no stop (the search goes on while the ratings say "not yet")
     _, _, worse = _visit_ctx(study, ds, [3, 3, 3, 3], [3, 3, 3, 2])
     assert not ForwardRecommender(model).recommend(worse).stop
 
@@ -123,3 +124,28 @@ def test_old_contexts_without_history_still_work(trained) -> None:
     assert (a.setting, a.direction, a.stop, a.confidence) == (b.setting, b.direction, b.stop,
                                                               b.confidence)
     assert np.allclose(a.proposed, b.proposed)
+
+
+def test_ipg_estimate_fit_and_storage(trained) -> None:
+    import json
+
+    from gaitloop.core.forward import ForwardBundle
+    from gaitloop.core.ipg_model import fit_ipg
+
+    rng = np.random.default_rng(3)
+    X, S = rng.normal(size=(300, 48)), rng.uniform(0.2, 0.8, size=(300, 7))
+    P = np.clip(0.5 + 0.1 * X[:, :7] + 0.5 * (S - 0.5), 0, 1)
+    ipg = fit_ipg(X, S, P, l2=1e-3)
+    assert np.abs(np.array([ipg.predict(X[i], S[i]) for i in range(300)]) - P).max() < 0.02
+    _, ds, model = trained
+    d = json.loads(json.dumps(model.forward.to_dict()))
+    assert "ipg" in d and all("ipg" in m for m in d["members"])
+    back = ForwardBundle.from_dict(d)
+    assert np.allclose(back.ipg.B, model.forward.ipg.B)
+    d.pop("ipg")  # a bundle stored before the estimator: the strategy uses the utility only
+    old = replace(model, forward=ForwardBundle.from_dict(d))
+    assert old.forward.ipg is None
+    ctx = StepContext(features=ds.features[2], settings=ds.settings[2])
+    a = ForwardRecommender(old).recommend(ctx)
+    b = ForwardRecommender(model, replace(model.forward.config, target=False)).recommend(ctx)
+    assert (a.setting, a.direction, a.stop) == (b.setting, b.direction, b.stop)

@@ -64,9 +64,10 @@ from .forward_model import (
     fit_forward,
     train_forward,
 )
+from .ipg_model import IpgModel
 from .phases import PHASES
 from .reward import RewardModel
-from .settings import N_SETTINGS, SETTING_KEYS, SETTINGS, as_array, normalise
+from .settings import N_SETTINGS, SETTING_KEYS, SETTINGS, as_array, denormalise, normalise
 
 __all__ = [
     "ForwardBundle",
@@ -168,9 +169,10 @@ def _gains(
 
 def _decide(
     r_now: np.ndarray, gains: np.ndarray, cfg: ForwardConfig, rstar: float,
-    cands: list[Candidate], trial: _Trial = _Trial(),
+    cands: list[Candidate], trial: _Trial = _Trial(), target: Candidate | None = None,
 ) -> tuple[Candidate | None, str, np.ndarray]:
-    """(best candidate or None, reason, best signed gain per setting) — the stop rule."""
+    """(best candidate or None, reason, best signed gain per setting) — the stop rule; ``target``
+    is the step towards the subject-IPG estimate (taken unless the ratings say stop or revert)."""
     per_setting = np.zeros(N_SETTINGS)
     for c, g in zip(cands, gains, strict=True):
         if abs(g) > abs(per_setting[c[0]]):
@@ -180,15 +182,61 @@ def _decide(
             return None, "converged", per_setting
         if trial.revert is not None:
             return trial.revert, "step", per_setting
-    elif np.all(r_now >= rstar + cfg.margin):
+    if target is not None:
+        return target, "step", per_setting
+    if trial.done is None and np.all(r_now >= rstar + cfg.margin):
         return None, "converged", per_setting
     if not cands:
         return None, "blocked", per_setting
     score = gains - cfg.step_cost * (np.array([c[2] for c in cands]) - 1)
     i = int(np.argmax(score))
-    if score[i] <= cfg.min_gain:
+    if score[i] <= (cfg.min_gain if trial.done is None else cfg.min_gain_rated):
         return None, "converged", per_setting
     return cands[i], "step", per_setting
+
+
+class _Median:
+    """The median estimate of several IPG models (``target_bagged``)."""
+
+    def __init__(self, models: Sequence[IpgModel]) -> None:
+        self.models = list(models)
+
+    def predict(self, x48: np.ndarray, s_norm: np.ndarray) -> np.ndarray:
+        return np.median([mdl.predict(x48, s_norm) for mdl in self.models], axis=0)
+
+
+def _pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0) -> np.ndarray:
+    """Normalised IPG estimate (7,) averaged over the trial's visits with features (the ``last``
+    ones only when > 0)."""
+    visits = [(v.features, v.settings) for v in ctx.history if v.features is not None]
+    visits.append((ctx.features, ctx.settings))
+    if last > 0:
+        visits = visits[-last:]
+    return np.mean([ipg.predict(scale(np.asarray(f, float)).reshape(-1), normalise(as_array(u)))
+                    for f, u in visits], axis=0)
+
+
+def _target_step(est_norm: np.ndarray, current: np.ndarray, cfg: ForwardConfig,
+                 cands: list[Candidate], gains: np.ndarray, mean_norm: np.ndarray | None) -> Candidate | None:
+    """The candidate towards the IPG estimate: the setting with the largest gap in grid steps
+    (> ``target_tol``), as many grid steps as the rounded gap allows; None when within
+    tolerance everywhere (or nothing feasible goes there). ``target_weight`` shrinks the
+    estimate towards the population mean per setting; a candidate whose utility gain is below
+    −``target_veto`` is skipped (the reward models veto it)."""
+    est = np.asarray(est_norm, float)
+    if mean_norm is not None:
+        est = mean_norm + np.asarray(cfg.target_weight, float) * (est - mean_norm)
+    gap = (denormalise(est) - current) / _STEP
+    gain_of = {id(c): g for c, g in zip(cands, gains, strict=True)}
+    for k in np.argsort(-np.abs(gap), kind="stable"):
+        if abs(gap[k]) <= cfg.target_tol:
+            return None
+        d = 1 if gap[k] > 0 else -1
+        ok = [c for c in cands if c[0] == k and c[1] == d
+              and (cfg.target_veto is None or gain_of[id(c)] >= -cfg.target_veto)]
+        if ok:
+            return min(ok, key=lambda c: (abs(c[2] - abs(gap[k])), c[2]))
+    return None
 
 
 def _mean_reversion_step(current: np.ndarray, target: np.ndarray, cands: list[Candidate]) -> Candidate | None:
@@ -266,7 +314,20 @@ class ForwardRecommender:
         if cfg.bagging and evals:
             r_now = np.mean([r_now] + [e[0] for e in evals], axis=0)
             g_main = np.mean([g_main] + [e[1] for e in evals], axis=0)
-        best, reason, gains = _decide(r_now, g_main, cfg, rstar, cands, trial)
+        mean = bundle.meta.get("mean_settings")
+        mean_norm = None if mean is None else normalise(np.asarray(mean, float))
+
+        def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
+            if not cfg.target or ipg is None:
+                return None
+            return _target_step(_pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool), current, cfg, cands,
+                                g, mean_norm)
+
+        main_ipg = bundle.ipg
+        if cfg.target_bagged and main_ipg is not None and bundle.members:
+            main_ipg = _Median([main_ipg] + [mem.ipg for mem in bundle.members if mem.ipg])
+        best, reason, gains = _decide(r_now, g_main, cfg, rstar, cands, trial,
+                                      toward(main_ipg, g_main))
         target = bundle.meta.get("mean_settings")
         if (best is None and reason == "converged" and trial.done is not None
                 and not np.all(trial.done) and cfg.stuck_fallback == "mean_reversion"
@@ -276,8 +337,9 @@ class ForwardRecommender:
         confidence = None
         if self.ensemble and evals:
             choices = []
-            for r_m, g_m in evals:
-                b, _, _ = _decide(r_m, g_m, cfg, rstar, cands, trial)
+            for mem, (r_m, g_m) in zip(bundle.members, evals, strict=True):
+                b, _, _ = _decide(r_m, g_m, cfg, rstar, cands, trial,
+                                  toward(mem.ipg if bundle.ipg is not None else None, g_m))
                 choices.append(None if b is None else (b[0], b[1]))
             confidence = float(np.mean([c == mine for c in choices]))
             if (best is not None and best is not trial.revert and confidence < cfg.unsure_below

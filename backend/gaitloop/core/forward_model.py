@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .ipg_model import IpgModel, fit_ipg
 from .reward import RewardModel
 from .settings import N_SETTINGS, normalise
 
@@ -113,16 +114,29 @@ class ForwardConfig:
     # per-subject adaptation from the trial's ratings (core.forward_adapt); inert without ratings
     adapt: bool = True
     stop_when_rated: bool = True  # stop when the therapist rated all four phases 3
-    revert_drop: int = 1  # undo the last step when the ratings sum fell by ≥ this (0: never)
+    revert_drop: int = 0  # undo the last step when the ratings sum fell by ≥ this (0: never)
     no_revisit: bool = True  # never propose settings already visited in this trial
     offset_prior: float = 2.0  # shrinkage of the per-phase reward offset (pseudo-visits)
     keep_weight: float = 1.0  # penalty per unit of predicted drop of a phase rated 3
     # when no candidate gains ≥ min_gain but the ratings are not all 3: "stop" or "mean_reversion"
     stuck_fallback: str = "stop"
+    # min_gain while the ratings say "not yet": −1 keeps searching locally (best unvisited step)
+    min_gain_rated: float = -1.0
+    # subject-IPG estimate (core.ipg_model), pooled over the trial's visits: step towards it
+    # first (largest gap in grid steps, up to max_steps), the reward utility once within
+    # ``target_tol`` grid steps of it in every setting; off, or without an estimator: utility only
+    target: bool = True
+    target_tol: float = 0.5
+    ipg_l2: float = 1.0
+    ipg_pool: int = 2  # pool the estimates of the last k visits (0: all visits of the trial)
+    target_weight: tuple[float, ...] = (1.0,) * 7  # shrink the estimate to the population mean
+    target_veto: float | None = None  # skip target steps whose utility gain is below −veto
+    target_bagged: bool = False  # the median of the main and the members' estimates
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["max_steps"], d["min_steps"] = list(self.max_steps), list(self.min_steps)
+        d["target_weight"] = list(self.target_weight)
         return d
 
     @classmethod
@@ -131,6 +145,8 @@ class ForwardConfig:
         for k in ("max_steps", "min_steps"):
             if k in kw:
                 kw[k] = tuple(int(v) for v in kw[k])
+        if "target_weight" in kw:
+            kw["target_weight"] = tuple(float(v) for v in kw["target_weight"])
         return cls(**kw)
 
 
@@ -140,14 +156,19 @@ class ForwardMember:
 
     rewards: tuple[RewardModel, ...]
     forward: ForwardModel
+    ipg: IpgModel | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"rewards": [r.to_dict() for r in self.rewards], "forward": self.forward.to_dict()}
+        d = {"rewards": [r.to_dict() for r in self.rewards], "forward": self.forward.to_dict()}
+        if self.ipg is not None:
+            d["ipg"] = self.ipg.to_dict()
+        return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ForwardMember:
         return cls(tuple(RewardModel.from_dict(r) for r in d["rewards"]),
-                   ForwardModel.from_dict(d["forward"]))
+                   ForwardModel.from_dict(d["forward"]),
+                   None if d.get("ipg") is None else IpgModel.from_dict(d["ipg"]))
 
 
 @dataclass(frozen=True)
@@ -160,12 +181,16 @@ class ForwardBundle:
     meta: dict[str, Any] = field(default_factory=dict)
     rewards: tuple[RewardModel, ...] | None = None  # own reward models (None: the model's)
     levels: int | None = None  # their rating scale S (None: the model's)
+    ipg: IpgModel | None = None  # the subject-IPG estimator (None: bundles stored before it)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"forward": self.forward.to_dict(), "config": self.config.to_dict(),
-                "members": [m.to_dict() for m in self.members], "meta": dict(self.meta),
-                "rewards": None if self.rewards is None else [r.to_dict() for r in self.rewards],
-                "levels": self.levels}
+        d = {"forward": self.forward.to_dict(), "config": self.config.to_dict(),
+             "members": [m.to_dict() for m in self.members], "meta": dict(self.meta),
+             "rewards": None if self.rewards is None else [r.to_dict() for r in self.rewards],
+             "levels": self.levels}
+        if self.ipg is not None:
+            d["ipg"] = self.ipg.to_dict()
+        return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ForwardBundle:
@@ -174,7 +199,8 @@ class ForwardBundle:
                    tuple(ForwardMember.from_dict(m) for m in d.get("members", [])),
                    dict(d.get("meta", {})),
                    None if rw is None else tuple(RewardModel.from_dict(r) for r in rw),
-                   None if d.get("levels") is None else int(d["levels"]))
+                   None if d.get("levels") is None else int(d["levels"]),
+                   None if d.get("ipg") is None else IpgModel.from_dict(d["ipg"]))
 
 
 def train_forward(
@@ -207,6 +233,11 @@ def train_forward(
         own = tuple(fit_rewards(X, dataset.ratings, hyper, f0))
     main = fit_forward(X[rows].reshape(rows.size, -1), normalise(dataset.settings[rows]),
                        dataset.subject[rows], l2=config.l2)
+    P = normalise(dataset.physiological_of_rows())
+
+    def ipg_of(r: np.ndarray) -> IpgModel:
+        return fit_ipg(X[r].reshape(r.size, -1), normalise(dataset.settings[r]), P[r],
+                       l2=config.ipg_l2)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 909]))
     subjects = np.unique(dataset.subject)
     out = []
@@ -222,11 +253,11 @@ def train_forward(
                           labels, l2=config.l2)
         fitter = fitter_for(cache, hyper.levels, X.shape[2], idx.size, hyper.eps)
         rw = fit_rewards(X[idx], dataset.ratings[idx], hyper, fitter)
-        out.append(ForwardMember(tuple(rw), fwd))
+        out.append(ForwardMember(tuple(rw), fwd, ipg_of(r_idx)))
     _, first = np.unique(dataset.subject, return_index=True)
     mean_ipg = dataset.physiological_of_rows()[first].mean(axis=0)
     bundle = ForwardBundle(main, config, tuple(out), {"members": members, "seed": seed,
                                                      "forward_r2": main.r2,
                                                      "mean_settings": mean_ipg.tolist()},
-                           own, None if own is None else hyper.levels)
+                           own, None if own is None else hyper.levels, ipg_of(rows))
     return replace(model, forward=bundle)
