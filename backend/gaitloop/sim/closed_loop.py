@@ -42,7 +42,7 @@ def run_study_trials(
     members: int = 8,
     tune: bool = True,
     model=None,
-    tune_subjects: int = 4,
+    tune_subjects: int = 8,
 ) -> dict:
     """Train the paper's model on ``dataset`` (core), then run all strategies.
 
@@ -50,8 +50,10 @@ def run_study_trials(
     one is in ``baselines``. With ``recommender="forward"`` the forward strategy is trained
     (``core.forward.train_forward``, ``members`` bootstrap members), tuned on closed-loop trials
     of ``train_subjects`` (the training study's virtual subjects; :mod:`gaitloop.sim.tuning`)
-    when ``tune`` and they are given (the first ``tune_subjects`` of them, all ten scenarios), and
-    ``paper`` joins the baselines. ``model`` skips training.
+    when ``tune`` and they are given (the first ``tune_subjects`` of them in folds of 4, all ten
+    scenarios, each fold with a model refitted without it so that they are as unseen as the test
+    subjects), and ``paper``
+    joins the baselines. ``model`` skips training.
     """
     from gaitloop.core.control import MeanReversionRecommender, PaperRecommender, RandomRecommender  # noqa: PLC0415
     from gaitloop.core.model import Hyperparameters, train_model  # noqa: PLC0415
@@ -66,9 +68,12 @@ def run_study_trials(
         if model.forward is None:
             model = train_forward(dataset, model, members=members, seed=seed)
         if tune and train_subjects:
-            from .tuning import tune_forward  # noqa: PLC0415
+            from .tuning import tune_forward_held_out  # noqa: PLC0415
 
-            model, tuning = tune_forward(model, list(train_subjects)[:tune_subjects], seed=seed, cap=cap)
+            from .tuning import HISTORY_GRID  # noqa: PLC0415
+
+            model, tuning = tune_forward_held_out(dataset, model, list(train_subjects)[:tune_subjects],
+                                                  seed=seed, cap=cap, grid=HISTORY_GRID)
     mean_settings = np.asarray(dataset.settings, dtype=float).mean(axis=0)
     ss = np.random.SeedSequence([seed, 4242])
     subjects = sample_subjects(n_subjects, np.random.default_rng(ss), prefix="T")

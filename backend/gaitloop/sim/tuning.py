@@ -5,6 +5,9 @@ subjects (issue 9), never on the test subjects and never on Table V.
   (``simulate_study`` draws them from the first child of ``SeedSequence(seed)``) and checks them
   against the study's subjects table (height and mass), so that tuning runs on exactly the people
   whose data trained the model.
+* :func:`tune_forward_held_out` (what ``simulate trials`` uses) does the same by inner
+  cross-validation: folds of training subjects, each run with a model refitted without them, so
+  that they are as unseen as test subjects; its grid is :data:`HISTORY_GRID`.
 * :func:`tune_forward` runs every configuration of a small grid on the same training subjects,
   scenarios and therapists (seeds disjoint from ``run_study_trials``'s) and keeps the one with
   the best score: reached share first, then fewer adaptations, then not degraded. The full table
@@ -24,9 +27,21 @@ from .subjects import Subject, sample_subjects
 from .therapist import VirtualTherapist, sample_raters
 from .trials import run_trial, summarise
 
-__all__ = ["DEFAULT_GRID", "training_subjects", "tune_forward"]
+__all__ = ["DEFAULT_GRID", "HISTORY_GRID", "training_subjects", "tune_forward", "tune_forward_held_out"]
 
-# stop thresholds × what to do when the ensemble is unsure: a small grid (the machine is shared)
+# The per-subject strategy (IPG estimate + ratings; docs/recommender.md): how many visits to pool,
+# whether to revert a step after which the ratings sum fell by 2, and the population strategy
+# without the IPG estimate (ratings adaptation only) for comparison.
+HISTORY_GRID: tuple[Mapping[str, Any], ...] = (
+    {},
+    {"ipg_pool": 1},
+    {"ipg_pool": 0},
+    {"revert_drop": 2},
+    {"target": False},
+)
+
+# The population strategy of the first runs (cf594f4): stop thresholds × what to do when the
+# ensemble is unsure (docs/recommender.md, history).
 DEFAULT_GRID: tuple[Mapping[str, Any], ...] = (
     {"margin": 0.1, "min_gain": 0.05, "cap": 0.25},
     {"margin": 0.1, "min_gain": 0.3, "cap": 0.25},
@@ -90,3 +105,66 @@ def tune_forward(
     meta = dict(bundle.meta, tuned={"subjects": [s.code for s in subjects], "seed": seed,
                                     "best": best, "grid": rows})
     return replace(model, forward=replace(bundle, config=cfg, meta=meta)), rows
+
+
+def tune_forward_held_out(
+    dataset: Any,
+    model: Any,
+    subjects: Sequence[Subject],
+    *,
+    seed: int = 0,
+    grid: Sequence[Mapping[str, Any]] | None = None,
+    cap: int = 20,
+    fold_size: int = 4,
+    members: int | None = None,
+) -> tuple[Any, list[dict[str, Any]]]:
+    """Tune on training ``subjects`` that the tuned model has *not* seen (inner cross-validation).
+
+    ``subjects`` are split into folds of ``fold_size``; for each fold the paper model and the
+    forward bundle are refitted on ``dataset`` without that fold (same hyperparameters;
+    ``members`` ensemble members, by default only if a grid point needs the ensemble) and every
+    grid point runs on the fold's trials; the trials of all folds are pooled per grid point, the
+    best score wins and its configuration is stored in ``model``'s bundle. In-sample tuning would
+    see reward and IPG models that already fit these subjects, so the per-subject adaptation
+    (``core.forward_adapt``) and the IPG estimate would look better or worse than on new people.
+    """
+    from gaitloop.core.forward import ForwardRecommender, train_forward  # noqa: PLC0415
+    from gaitloop.core.model import train_model  # noqa: PLC0415
+
+    grid = DEFAULT_GRID if grid is None else grid
+    base = model.forward.config
+    if members is None:
+        members = len(model.forward.members) if any(
+            dict(g).get("unsure_fallback", base.unsure_fallback) != "none" for g in grid) else 0
+    profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 5150])))
+    trials: list[list[Any]] = [[] for _ in grid]
+    subjects = list(subjects)
+    for f0 in range(0, len(subjects), fold_size):
+        fold = subjects[f0:f0 + fold_size]
+        rest = dataset.subset(~np.isin(np.asarray(dataset.subject), [s.code for s in fold]))
+        inner = train_forward(rest, train_model(rest, model.hyper), members=members, seed=seed,
+                              config=base, levels=model.forward.levels)
+        for i, g in enumerate(grid):
+            cfg = replace(base, **dict(g))
+            rec = ForwardRecommender(inner, cfg, ensemble=cfg.unsure_fallback != "none")
+            for j, s in enumerate(fold, start=f0):
+                for sc in SCENARIOS:
+                    k = 1000 * j + sc.number
+                    th = VirtualTherapist(profiles[(j + sc.number) % 2],
+                                          np.random.default_rng(np.random.SeedSequence([seed, k, 51])))
+                    trials[i].append(run_trial(
+                        s, sc, rec, th, seed=k + 777_000, cap=cap,
+                        walk_rng=np.random.default_rng(np.random.SeedSequence([seed, k, 52]))))
+    rows = []
+    for g, tr in zip(grid, trials, strict=True):
+        m = summarise(tr)
+        rows.append({"config": replace(base, **dict(g)).to_dict(), "changes": dict(g),
+                     "reached": m["reached"], "apt": m["apt"], "improved": m["improved"],
+                     "not_degraded": m["not_degraded"], "ground_truth": m["ground_truth"],
+                     "score": _score(m)})
+    best = max(range(len(rows)), key=lambda i: rows[i]["score"])
+    cfg = replace(base, **dict(grid[best]))
+    meta = dict(model.forward.meta, tuned={"subjects": [s.code for s in subjects], "seed": seed,
+                                           "best": best, "held_out": True, "fold_size": fold_size,
+                                           "grid": rows})
+    return replace(model, forward=replace(model.forward, config=cfg, meta=meta)), rows
