@@ -7,6 +7,8 @@ the trial's nodes; measurement events on the bus animate the legs.
 
 from __future__ import annotations
 
+import json
+
 import time
 from collections.abc import Callable, Iterator
 
@@ -43,7 +45,11 @@ def test_callback_subscribers_get_wakes_and_ephemeral_events(
             events.publish(db, events.trial_stream(5), "recommendation", {"step": 0})
             assert len(got) == 1  # the wake-up waits for the commit
             db.commit()
-        assert [type(i).__name__ for i in got] == ["Ephemeral", "Wake"]
+        # the committed event arrives whole; to a subscriber that re-reads the table it is a Wake
+        assert [type(i).__name__ for i in got] == ["Ephemeral", "Persisted"]
+        assert isinstance(got[1], events.Wake)
+        assert (got[1].kind, got[1].payload) == ("recommendation", {"step": 0})  # type: ignore[attr-defined]
+        assert json.loads(got[1].data) == {"step": 0}  # type: ignore[attr-defined]
         assert got[0].payload == {"gait_index": [1.0]}  # type: ignore[attr-defined]
         bus.registry.remove(sub)
         bus.registry.remove(bad)

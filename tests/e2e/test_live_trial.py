@@ -8,25 +8,13 @@ the database; reconnecting with Last-Event-ID replays exactly what was missed.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import httpx
-import pytest
 import sqlalchemy as sa
 
 from tests.conftest import LiveServer, signed_in
 from tests.sse_client import collect_until
 
 API = "/api/v1"
-
-
-@pytest.fixture(scope="module")
-def seeded_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    server = LiveServer(tmp_path_factory.mktemp("trial"), seed_subjects=2)
-    try:
-        yield server
-    finally:
-        server.stop()
 
 
 _login = signed_in

@@ -1,21 +1,39 @@
-"""Request dependencies: one database session per request that commits or rolls back as a whole."""
+"""Request dependencies: one database session per request that commits or rolls back as a whole.
+
+Reads take no write lock: the session of a GET/HEAD request — and of a route marked with
+:func:`reads_only` — is a read transaction (on SQLite ``BEGIN DEFERRED`` with ``query_only``, so
+it neither waits for nor blocks writers, and a write in it fails loudly instead of queueing for
+the lock). A read route that must record something (an export's audit entry) writes it in a
+short transaction of its own: :func:`write_session`.
+"""
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, TypeVar
 
-from fastapi import Request
+from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
-__all__ = ["get_db"]
+from gaitloop.db.engine import mark_read_only
+
+__all__ = ["get_db", "reads_only", "write_session"]
+
+READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+_MARK = "__gaitloop_reads_only__"
+F = TypeVar("F", bound=Callable[..., Any])
 
 
-async def get_db(request: Request) -> AsyncIterator[Session]:
+def reads_only(endpoint: F) -> F:
+    """Mark a non-GET route whose request session only reads (e.g. device sample ingest, which
+    stores measurements in the engine's own transactions)."""
+    setattr(endpoint, _MARK, True)
+    return endpoint
+
+
+async def _request_session(request: Request) -> AsyncIterator[Session]:
     """A session committed when the route returns normally, rolled back on any exception.
-
-    Always declare it as ``Depends(get_db, scope="function")``: then the commit happens before
-    the response is sent, so a failed commit becomes an error response instead of a 2xx for
-    data that was never stored. (Mixing scopes would give a request two sessions.)
 
     It is an ``async`` dependency on purpose: its set-up and tear-down run on the event loop, not
     in the worker-thread pool. The transaction (on SQLite: the write lock) lives from the route's
@@ -33,3 +51,28 @@ async def get_db(request: Request) -> AsyncIterator[Session]:
         raise
     finally:
         session.close()
+
+
+def get_db(request: Request,
+           session: Session = Depends(_request_session, scope="function")) -> Session:
+    """The request's session (see :func:`_request_session`), read-only for reads.
+
+    Always declare it as ``Depends(get_db, scope="function")``: then the commit happens before
+    the response is sent, so a failed commit becomes an error response instead of a 2xx for
+    data that was never stored. (Mixing scopes would give a request two sessions.)
+
+    A sync dependency, so that a read session's connection (begun read-only before any
+    statement) is taken in the worker thread, never on the event loop.
+    """
+    if request.method in READ_METHODS or getattr(request.scope.get("endpoint"), _MARK, False):
+        mark_read_only(session)
+    return session
+
+
+@contextmanager
+def write_session(request: Request) -> Iterator[Session]:
+    """A short write transaction of its own, committed on leaving the block (rolled back on an
+    exception) — for the one write a read route makes."""
+    with request.app.state.session_factory() as session:
+        yield session
+        session.commit()

@@ -1,15 +1,24 @@
-"""Server-Sent Events for one or more event streams, with replay by ``Last-Event-ID``.
+"""Server-Sent Events for one event stream, with replay by ``Last-Event-ID``.
 
 Protocol: persisted events carry ``id:`` (the ``events`` row id); ephemeral ones (``measurement``)
 carry none, so the browser's ``lastEventId`` always names the last persisted event it saw. A client
 that connects without ``Last-Event-ID`` first receives one ``state`` event (the resource's current
 state, built by the route), then everything newer. A client that reconnects with it receives every
 persisted event after that id, once, in order.
+
+Where events come from: the table only on connect (the ``state`` snapshot or the replay after
+``Last-Event-ID``); after that the bus hands each committed event to the stream whole
+(:class:`~gaitloop.services.events.Persisted`, JSON encoded once for all clients), so a live
+client costs no query per event. The table is read again on a bare ``Wake`` (an event too large
+for a NOTIFY, a reconnected listener), when the client's queue overflowed, every ``POLL_S`` (events
+written by a process with no bus to this one), and when an event's ``prev`` (the stream's event
+before it) is newer than the last one sent — the client lacks one that only the table has. So
+events go out in id order, each once: the stream keeps the id of the last one sent.
 """
 
 from __future__ import annotations
 
-import json
+import asyncio
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
@@ -21,9 +30,9 @@ from starlette.concurrency import run_in_threadpool
 from gaitloop.db.engine import read_only
 from gaitloop.services import events as ev
 
-__all__ = ["event_stream_response", "parse_last_event_id"]
+__all__ = ["POLL_S", "event_stream_response", "parse_last_event_id"]
 
-POLL_S = 2.0  # re-query even without a wake-up: a missed signal costs at most this delay
+POLL_S = 2.0  # re-read the table after this long without news: a lost signal costs at most this
 
 
 def parse_last_event_id(request: Request) -> int | None:
@@ -35,10 +44,6 @@ def parse_last_event_id(request: Request) -> int | None:
     except ValueError:
         return None
     return value if value >= 0 else None
-
-
-def _dump(payload: Any) -> str:
-    return json.dumps(payload, separators=(",", ":"), default=str)
 
 
 def event_stream_response(
@@ -63,28 +68,54 @@ def event_stream_response(
         with read_only(factory) as session:
             return ev.last_event_id(session, stream), state(session)
 
-    def fetch(after: int) -> list[tuple[int, str, dict[str, Any]]]:
+    def fetch(after: int) -> list[tuple[int, str, str]]:
         with read_only(factory) as session:
-            return [(e.id, e.kind, e.payload) for e in ev.events_after(session, stream, after)]
+            return [(e.id, e.kind, ev.encode_payload(e.payload))
+                    for e in ev.events_after(session, stream, after)]
 
     async def generate() -> AsyncIterator[ServerSentEvent]:
         bus = ev.get_bus()
         sub = bus.subscribe([stream])  # before reading, so nothing falls between read and wait
         try:
-            after = last_seen
-            if after is None:
+            if last_seen is None:
                 after, payload = await run_in_threadpool(snapshot)
-                yield ServerSentEvent(data=_dump(payload), event="state", id=str(after))
+                yield ServerSentEvent(data=ev.encode_payload(payload), event="state",
+                                      id=str(after))
+            else:
+                after = last_seen
+            last = after  # id of the last persisted event sent (or known to the client)
+            loop = asyncio.get_running_loop()
+            reread, read_at = True, 0.0  # first, replay what the client missed
             while True:
-                for eid, kind, payload in await run_in_threadpool(fetch, after):
-                    after = eid
-                    yield ServerSentEvent(data=_dump(payload), event=kind, id=str(eid))
-                item = await sub.get(POLL_S)
-                while isinstance(item, ev.Ephemeral):
-                    yield ServerSentEvent(data=_dump(item.payload), event=item.kind)
-                    item = await sub.get(0.0) if not sub.queue.empty() else None
-                if await request.is_disconnected():
-                    return
+                if reread or sub.lagged or loop.time() - read_at >= POLL_S:
+                    reread, sub.lagged, read_at = False, False, loop.time()
+                    while True:  # in pages: a long absence may have missed many
+                        rows = await run_in_threadpool(fetch, last)
+                        for eid, kind, data in rows:
+                            last = eid
+                            yield ServerSentEvent(data=data, event=kind, id=str(eid))
+                        if len(rows) < ev.REPLAY_PAGE:
+                            break
+                item = await sub.get(max(0.0, read_at + POLL_S - loop.time()))
+                if item is None:
+                    if await request.is_disconnected():
+                        return
+                    continue
+                while item is not None:
+                    if isinstance(item, ev.Ephemeral):
+                        yield ServerSentEvent(data=item.encoded(), event=item.kind)
+                    elif isinstance(item, ev.Persisted):
+                        if item.id > last and item.prev <= last:  # the next one: send it
+                            last = item.id
+                            yield ServerSentEvent(data=item.data, event=item.kind,
+                                                  id=str(item.id))
+                        elif item.id > last:  # one before it is only in the table
+                            reread = True
+                    else:  # a bare wake-up: the event is only in the table
+                        reread = True
+                    if reread:
+                        break
+                    item = None if sub.queue.empty() else sub.queue.get_nowait()
         finally:
             bus.unsubscribe(sub)
 

@@ -10,7 +10,14 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
-__all__ = ["make_engine", "make_session_factory", "sqlite_path", "read_only", "READ_ONLY_OPTION"]
+__all__ = [
+    "READ_ONLY_OPTION",
+    "make_engine",
+    "make_session_factory",
+    "mark_read_only",
+    "read_only",
+    "sqlite_path",
+]
 
 READ_ONLY_OPTION = "gaitloop_read_only"
 
@@ -32,7 +39,8 @@ def make_engine(url: str, **kwargs: object) -> Engine:
     deferred transaction that reads and then writes fails at once with "database is locked" when
     another connection committed in between (its snapshot is stale, waiting cannot help), whereas
     IMMEDIATE transactions queue on the busy timeout. Sessions opened with :func:`read_only`
-    begin DEFERRED instead: in WAL mode they neither wait for nor block writers.
+    (or marked with :func:`mark_read_only`) begin DEFERRED with ``PRAGMA query_only`` instead: in
+    WAL mode they neither wait for nor block writers, and a write in them is an error.
     """
     u = make_url(url)
     if u.get_backend_name() == "sqlite":
@@ -57,11 +65,18 @@ def make_engine(url: str, **kwargs: object) -> Engine:
 
         @event.listens_for(engine, "begin")
         def _on_begin(conn):  # type: ignore[no-untyped-def]
-            mode = conn.get_execution_options().get(READ_ONLY_OPTION) and "DEFERRED"
-            conn.exec_driver_sql(f"BEGIN {mode or 'IMMEDIATE'}")
+            ro = bool(conn.get_execution_options().get(READ_ONLY_OPTION))
+            if conn.info.get(READ_ONLY_OPTION, False) != ro:  # per pooled connection
+                conn.exec_driver_sql(f"PRAGMA query_only={int(ro)}")  # a write fails loudly
+                conn.info[READ_ONLY_OPTION] = ro
+            conn.exec_driver_sql(f"BEGIN {'DEFERRED' if ro else 'IMMEDIATE'}")
 
         return engine
     kwargs.setdefault("pool_pre_ping", True)
+    # live trials keep many requests in flight (device chunks, SSE replays, the engine's
+    # transactions); SQLAlchemy's default of 5 + 10 made them queue for a connection
+    kwargs.setdefault("pool_size", 10)
+    kwargs.setdefault("max_overflow", 20)
     return create_engine(u, **kwargs)
 
 

@@ -2,8 +2,13 @@
 
 A *persisted* event is a row; its autoincrement id is the Server-Sent-Events id, so a client that
 reconnects with ``Last-Event-ID`` gets exactly what it missed — the database is the source of
-truth, the bus only wakes subscribers. An *ephemeral* event (decimated signals for live plots)
-goes over the bus only and carries no id: losing a few plot samples on reconnect is harmless.
+truth. After the row commits, the bus carries the whole event (:class:`Persisted`, its JSON encoded
+once) to the subscribers, so connected clients are served from memory; they read the table only
+to replay on connect, on a bare :class:`Wake` (an event too large for a NOTIFY, a listener that
+reconnected, a queue that overflowed) and on a slow fallback poll (events written by another
+process that has no bus to this one, e.g. a SQLite job worker). An *ephemeral* event (decimated
+signals for live plots) goes over the bus only and carries no id: losing a few plot samples on
+reconnect is harmless.
 
 Buses: :class:`InProcessBus` for the embedded single-process deployment; with PostgreSQL,
 :class:`gaitloop.services.pg_bus.PostgresBus` carries the signals between app workers through
@@ -13,8 +18,11 @@ LISTEN/NOTIFY.
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
+import os
 import threading
+import uuid
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -31,10 +39,12 @@ __all__ = [
     "Ephemeral",
     "EventBus",
     "InProcessBus",
+    "Persisted",
     "Subscription",
     "ThreadSubscription",
     "Wake",
     "configure_bus",
+    "encode_payload",
     "events_after",
     "get_bus",
     "job_stream",
@@ -50,6 +60,18 @@ log = logging.getLogger("gaitloop.events")
 
 MODELS_STREAM = "models"
 PG_CHANNEL = "gaitloop_events"
+MAX_NOTIFY_BYTES = 7900  # PostgreSQL's NOTIFY payload limit is 8000 bytes
+_origin: tuple[int, str] = (0, "")
+
+
+def origin() -> str:
+    """A token naming this process (new after a fork), so its listener can skip what the
+    process already delivered to its own subscribers."""
+    global _origin
+    pid = os.getpid()
+    if _origin[0] != pid:
+        _origin = (pid, f"{pid:x}{uuid.uuid4().hex[:8]}")
+    return _origin[1]
 
 
 def trial_stream(trial_id: int) -> str:
@@ -60,6 +82,11 @@ def job_stream(job_id: int) -> str:
     return f"job:{job_id}"
 
 
+def encode_payload(payload: Any) -> str:
+    """An event's SSE ``data`` (compact JSON); encoded once per event, not once per client."""
+    return json.dumps(payload, separators=(",", ":"), default=str)
+
+
 @dataclass(frozen=True)
 class Wake:
     """New persisted events exist on ``stream``: re-query the table."""
@@ -68,10 +95,28 @@ class Wake:
 
 
 @dataclass(frozen=True)
+class Persisted(Wake):
+    """A committed event row, carried whole (a subscriber that re-reads the table may treat it
+    as a :class:`Wake`; it is one). ``prev`` is the id of the stream's event before it (0 if
+    none), so a subscriber knows whether it has everything up to this one or must read the
+    table first (events written by a process with no bus to this one)."""
+
+    id: int
+    prev: int
+    kind: str
+    payload: dict[str, Any]
+    data: str  # encode_payload(payload)
+
+
+@dataclass(frozen=True)
 class Ephemeral:
     stream: str
     kind: str
     payload: dict[str, Any]
+    data: str | None = None  # encode_payload(payload), if already encoded
+
+    def encoded(self) -> str:
+        return self.data if self.data is not None else encode_payload(self.payload)
 
 
 class Subscription:
@@ -84,16 +129,15 @@ class Subscription:
         self.streams = frozenset(streams)
         self.loop = asyncio.get_running_loop()
         self.queue: asyncio.Queue[Wake | Ephemeral] = asyncio.Queue(maxsize=maxsize)
+        self.lagged = False  # a persisted event was dropped: the consumer must re-read the table
 
     def deliver(self, item: Wake | Ephemeral) -> None:
         def put() -> None:
             if self.queue.full():
                 if isinstance(item, Ephemeral):
                     return  # a slow client loses plot samples, never persisted events
-                try:
-                    self.queue.get_nowait()
-                except asyncio.QueueEmpty:
-                    pass
+                self.lagged = True  # ... which it re-reads from the table instead
+                return
             self.queue.put_nowait(item)
 
         try:
@@ -102,6 +146,9 @@ class Subscription:
             pass
 
     async def get(self, timeout: float) -> Wake | Ephemeral | None:
+        """The next item, waiting up to ``timeout`` seconds; None if none came."""
+        if not self.queue.empty():
+            return self.queue.get_nowait()
         try:
             return await asyncio.wait_for(self.queue.get(), timeout)
         except TimeoutError:
@@ -161,6 +208,9 @@ class EventBus(Protocol):
     def unsubscribe(self, sub: Subscription) -> None: ...
     def wake(self, session: Session, streams: Sequence[str]) -> None:
         """Arrange for subscribers of ``streams`` to be woken once ``session`` commits."""
+    def announce(self, session: Session, item: Persisted) -> None:
+        """Deliver ``item`` (flushed, not yet committed) to this process's subscribers once
+        ``session`` commits; never if it rolls back."""
     def send_ephemeral(self, stream: str, kind: str, payload: dict[str, Any]) -> None: ...
     def close(self) -> None: ...
 
@@ -184,6 +234,15 @@ class _Registry:
         for s in targets:
             s.deliver(item)
 
+    def wake_all(self) -> None:
+        """Every subscriber re-reads the table (signals may have been lost, e.g. a listener's
+        connection dropped)."""
+        with self._lock:
+            targets = list(self._subs)
+        for s in targets:
+            for stream in s.streams:
+                s.deliver(Wake(stream))
+
     def __len__(self) -> int:
         return len(self._subs)
 
@@ -203,15 +262,22 @@ class RegistryBus:
         self.registry.remove(sub)
 
 
-class InProcessBus(RegistryBus):
-    """Signals within one process (the embedded SQLite deployment)."""
-
     def wake(self, session: Session, streams: Sequence[str]) -> None:
+        """Wake this process's subscribers of ``streams`` once ``session`` commits."""
         items = [Wake(s) for s in dict.fromkeys(streams)]
         on_commit(session, lambda: [self.registry.dispatch(i) for i in items])
 
+    def announce(self, session: Session, item: Persisted) -> None:
+        """Hand ``item`` to this process's subscribers once ``session`` commits (other
+        processes, if any, learn of it from the NOTIFY that ``publish`` issued)."""
+        on_commit(session, lambda: self.registry.dispatch(item))
+
+
+class InProcessBus(RegistryBus):
+    """Signals within one process (the embedded SQLite deployment)."""
+
     def send_ephemeral(self, stream: str, kind: str, payload: dict[str, Any]) -> None:
-        self.registry.dispatch(Ephemeral(stream, kind, payload))
+        self.registry.dispatch(Ephemeral(stream, kind, payload, encode_payload(payload)))
 
     def close(self) -> None:
         pass
@@ -248,15 +314,26 @@ def subscribe_callback(
 
 
 def publish(session: Session, stream: str, kind: str, payload: dict[str, Any]) -> Event:
-    """Add a persisted event in the caller's transaction; subscribers wake after commit."""
+    """Add a persisted event in the caller's transaction; subscribers get it after commit."""
+    prev = last_event_id(session, stream)
     ev = Event(stream=stream, kind=kind, payload=payload)
     session.add(ev)
     session.flush()
+    item = Persisted(stream, ev.id, prev, kind, payload, encode_payload(payload))
     if session.get_bind().dialect.name == "postgresql":
-        # Delivered by PostgreSQL at commit, to every worker's listener; dropped on rollback.
-        session.execute(text("SELECT pg_notify(:c, :p)"), {"c": PG_CHANNEL, "p": "W" + stream})
-    _bus.wake(session, [stream])
+        # Delivered by PostgreSQL at commit to every process's listener (dropped on rollback),
+        # whatever bus this process runs (a job worker has none of its own).
+        session.execute(text("SELECT pg_notify(:c, :p)"),
+                        {"c": PG_CHANNEL, "p": notification(item)})
+    _bus.announce(session, item)
     return ev
+
+
+def notification(item: Persisted) -> str:
+    """The NOTIFY payload for a persisted event: ``P<origin> <id> <prev> <kind> <stream>\n<data>``,
+    or ``W<stream>`` (re-read the table) when the event is too large for NOTIFY."""
+    body = f"P{origin()} {item.id} {item.prev} {item.kind} {item.stream}\n{item.data}"
+    return body if len(body.encode()) <= MAX_NOTIFY_BYTES else "W" + item.stream
 
 
 def publish_ephemeral(stream: str, kind: str, payload: dict[str, Any]) -> None:
@@ -264,7 +341,12 @@ def publish_ephemeral(stream: str, kind: str, payload: dict[str, Any]) -> None:
     _bus.send_ephemeral(stream, kind, payload)
 
 
-def events_after(session: Session, stream: str, after_id: int, limit: int = 500) -> list[Event]:
+REPLAY_PAGE = 500  # events per replay query
+
+
+def events_after(
+    session: Session, stream: str, after_id: int, limit: int = REPLAY_PAGE
+) -> list[Event]:
     """Persisted events of ``stream`` with id > ``after_id``, oldest first."""
     q = (
         select(Event)

@@ -56,48 +56,60 @@ def _snapshot(r: Rating) -> dict[str, object]:
             "value": r.value, "version": r.version}
 
 
-def rate(db: Session, actor: Actor, condition: Condition, values: Mapping[str, int]) -> list[Rating]:
-    """Store the caller's ratings ``{phase: value}`` (all in one unit of work).
+def rate(db: Session, actor: Actor, condition_id: int, values: Mapping[str, int]) -> list[Rating]:
+    """Store the caller's ratings ``{phase: value}`` of a condition (all in one unit of work).
 
-    Raises RatingError for an unknown phase, a value outside 1–3, or a closed session.
+    Reads the condition, its session's status and the caller's existing ratings of it in one
+    query (a rating submission is the busiest write of a data-collection day).
+
+    Raises RatingError for an unknown condition (404), an unknown phase, a value outside 1–3,
+    or a closed session (409).
     """
     if actor.user_id is None:
         raise RatingError("only people rate gait", "rater", 403)
-    session = db.get(StudySession, condition.session_id)
-    if session is not None and session.status != "open":
-        raise RatingError(f"session {session.id} is {session.status}; ratings are closed",
+    rows = db.execute(
+        select(Condition.id, StudySession.id, StudySession.status, Rating)
+        .outerjoin(StudySession, StudySession.id == Condition.session_id)
+        .outerjoin(Rating, (Rating.condition_id == Condition.id)
+                   & (Rating.rater_id == actor.user_id))
+        .where(Condition.id == condition_id)
+    ).all()
+    if not rows:
+        raise RatingError(f"condition {condition_id} not found", "condition_id", 404)
+    _, session_id, status, _ = rows[0]
+    if session_id is not None and status != "open":
+        raise RatingError(f"session {session_id} is {status}; ratings are closed",
                           "condition_id", 409)
+    existing = {r.phase: r for *_, r in rows if r is not None}
     for phase, value in values.items():
         if phase not in PHASE_CODES:
             raise RatingError(f"unknown phase {phase!r}; phases are {', '.join(PHASE_CODES)}",
                               "phase")
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 3:
             raise RatingError(f"{phase}: rating must be 1, 2 or 3, got {value!r}", "value")
-    existing = {
-        r.phase: r for r in db.scalars(select(Rating).where(
-            Rating.condition_id == condition.id, Rating.rater_id == actor.user_id))
-    }
     out: list[Rating] = []
+    audits: list[tuple[str, Rating, dict[str, object] | None]] = []
     for phase in PHASE_CODES:
         if phase not in values:
             continue
         value = values[phase]
         row = existing.get(phase)
         if row is None:
-            row = Rating(condition_id=condition.id, rater_id=actor.user_id, phase=phase,
+            row = Rating(condition_id=condition_id, rater_id=actor.user_id, phase=phase,
                          value=value, version=1)
             db.add(row)
-            db.flush()
-            record(db, actor, "rating.create", "rating", row.id, after=_snapshot(row))
+            audits.append(("rating.create", row, None))
         elif row.value != value:
             before = _snapshot(row)
             row.value = value
             row.version += 1
             row.updated_at = utcnow()
-            db.flush()
-            record(db, actor, "rating.correct", "rating", row.id, before=before,
-                   after=_snapshot(row))
+            audits.append(("rating.correct", row, before))
         out.append(row)
+    if audits:
+        db.flush()  # one flush for every phase: new rows get their ids (audited below)
+    for action, row, before in audits:
+        record(db, actor, action, "rating", row.id, before=before, after=_snapshot(row))
     return out
 
 

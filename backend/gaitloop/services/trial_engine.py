@@ -22,15 +22,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy import select
+from sqlalchemy.orm import Session, defer, sessionmaker
 
 from gaitloop.core.features import extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import Recording, RecordingError, plot_payload
 from gaitloop.db.base import utcnow
 from gaitloop.db.engine import read_only
-from gaitloop.db.models import Condition, Recording as RecordingRow, StudySession, Subject
-from gaitloop.db.models import Trial, TrialStep
+from gaitloop.db.models import Condition, ModelVersion, StudySession, Subject, Trial, TrialStep
+from gaitloop.db.models import Recording as RecordingRow
 from gaitloop.services import events
 from gaitloop.services.feature_store import features_to_json
 from gaitloop.services.recording_store import encode_recording
@@ -220,15 +221,26 @@ class TrialEngine:
                                {"step": step_index, "reason": str(exc)})
             self.settings_took_effect(rt.trial_id, step_index)
             return
-        # compression and serialisation before the transaction: on SQLite it holds the write lock
+        # Compression, serialisation and the recommendation itself before the write transaction:
+        # on SQLite it holds the database's one write lock, which 50 live trials share.
         enc = encode_recording(rec)
         stored = features_to_json(fs, self.config.transient_s)
-        with self.factory.begin() as session:
-            trial = session.get(Trial, rt.trial_id)
-            if trial is None or trial.state != "running":
+        with read_only(self.factory) as session:
+            trial, step = self._measured_step(session, rt.trial_id, step_index)
+            if step is None:
                 return
-            step = current_step(session, rt.trial_id)
-            if step.index != step_index or step.recommendation is not None:
+            settings = dict(trial.current_settings)
+            # the model row without its (large) parameters: the recommender caches the parsed
+            # model per process and loads them only the first time
+            session.scalar(select(ModelVersion).options(
+                defer(ModelVersion.parameters), defer(ModelVersion.metrics))
+                .where(ModelVersion.id == trial.model_id))
+            from gaitloop.services.recommenders import recommend_for_trial
+
+            recommendation = recommend_for_trial(session, trial, step, fs.mean_legs())
+        with self.factory.begin() as session:
+            trial, step = self._measured_step(session, rt.trial_id, step_index)
+            if step is None or dict(trial.current_settings) != settings:
                 return  # settings changed meanwhile; this measurement belongs to nothing
             cond = session.get(Condition, step.condition_id)
             session.add(RecordingRow(
@@ -238,14 +250,25 @@ class TrialEngine:
             now = utcnow()
             cond.steady_at = cond.steady_at or now
             cond.ended_at = now
-            from gaitloop.services.recommenders import recommend_for_trial
-
-            recommendation = recommend_for_trial(session, trial, step, fs.mean_legs())
             step.recommendation = recommendation
             step.algorithm_stop = bool(recommendation["stop"])
             kind = "stop" if recommendation["stop"] else "recommendation"
             events.publish(session, events.trial_stream(rt.trial_id), kind,
                            {"step": step_index, "recommendation": recommendation})
+
+    @staticmethod
+    def _measured_step(
+        session: Session, trial_id: int, step_index: int
+    ) -> tuple[Trial | None, TrialStep | None]:
+        """The running trial and its step ``step_index`` if that step still awaits this
+        measurement's recommendation (else ``(trial, None)``)."""
+        trial = session.get(Trial, trial_id)
+        if trial is None or trial.state != "running":
+            return trial, None
+        step = current_step(session, trial_id)
+        if step.index != step_index or step.recommendation is not None:
+            return trial, None
+        return trial, step
 
 
 def settings_dict(values: np.ndarray) -> dict[str, float]:

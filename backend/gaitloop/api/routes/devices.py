@@ -16,7 +16,7 @@ from fastapi import APIRouter, Depends, Request
 from sqlalchemy.orm import Session
 
 from gaitloop.api.auth import Principal, require_device
-from gaitloop.api.deps import get_db
+from gaitloop.api.deps import get_db, reads_only
 from gaitloop.api.errors import APIError
 from gaitloop.api.schemas.trials import DeviceSettingsIn, SamplesIn
 from gaitloop.core.settings import SETTING_KEYS
@@ -42,6 +42,7 @@ def _external_trial(db: Session, trial_id: int) -> Trial:
 
 
 @router.post("/{trial_id}/samples", summary="A chunk of samples from the robot")
+@reads_only
 def samples(trial_id: int, body: SamplesIn, request: Request, db: Session = Depends(get_db, scope="function"),
             _: Principal = Depends(_device)) -> dict[str, Any]:
     _external_trial(db, trial_id)
@@ -63,8 +64,8 @@ def samples(trial_id: int, body: SamplesIn, request: Request, db: Session = Depe
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise APIError(422, "invalid", f"{k}: non-finite value at sample {int(bad[0])}", k)
-    # The engine stores measurements in its own transactions: end this request's transaction
-    # first (on SQLite it holds the write lock, and the engine would wait on its own thread).
+    # The engine stores measurements in its own transactions; this request's session only read
+    # (no write lock): end its transaction and give its connection back before the work.
     db.commit()
     try:
         return request.app.state.trial_engine.ingest(trial_id, arrays, body.sample_rate)

@@ -30,12 +30,11 @@ def post_ratings(condition_id: int, body: RatingsIn, principal: Principal = Depe
                  db: Session = Depends(get_db, scope="function")) -> RatingsOut:
     """One ``{phase, value}`` or ``{ratings: {phase: value}}``; values 1–3. A second rating of a
     phase overwrites the value, increments ``version`` and is audited (before → after)."""
-    condition = get_condition_or_404(db, condition_id)
     try:
-        rows = rating_service.rate(db, principal, condition, body.as_mapping())
+        rows = rating_service.rate(db, principal, condition_id, body.as_mapping())
     except rating_service.RatingError as exc:
         raise service_error(exc) from None
-    return RatingsOut(condition_id=condition.id,
+    return RatingsOut(condition_id=condition_id,
                       ratings=[_out(r, principal.username) for r in rows])
 
 

@@ -11,7 +11,7 @@ from fastapi.responses import HTMLResponse, Response
 from sqlalchemy.orm import Session
 
 from gaitloop.api.auth import Principal, require_roles
-from gaitloop.api.deps import get_db
+from gaitloop.api.deps import get_db, write_session
 from gaitloop.api.errors import APIError
 from gaitloop.api.schemas.learning import JobOut
 from gaitloop.api.schemas.study import EvaluateIn, ReplayIn
@@ -101,22 +101,28 @@ def replay(body: ReplayIn, db: Session = Depends(get_db, scope="function"),
 
 @router.get("/export", summary="Export: Frictionless Data Package (zip) or JSON",
             response_class=Response)
-def export(flt: study_service.StudyFilter = Depends(study_filter),
+def export(request: Request, flt: study_service.StudyFilter = Depends(study_filter),
            format: str = Query("zip", pattern="^(zip|json)$"),
            signals: bool = Query(False, description="include per-condition signal files (zip)"),
            db: Session = Depends(get_db, scope="function"),
            who: Principal = Depends(_read)) -> Response:
+    """Built in the request's read transaction; the audit entry is committed in a short write
+    transaction of its own once the export is built, before it is sent (no export leaves
+    without its entry, and a failed export records none)."""
     from gaitloop.services import exports
 
     tables = exports.collect(db, flt)
-    audit.record(db, who, "study.export", "study", None, None,
-                 {"format": format, "signals": signals, **flt.to_dict()})
     if format == "json":
-        return Response(exports.to_json(tables), media_type="application/json",
-                        headers={"Content-Disposition": 'attachment; filename="gaitloop-study.json"'})
-    data = exports.to_zip_bytes(db, tables, signals=signals)
-    return Response(data, media_type="application/zip",
-                    headers={"Content-Disposition": 'attachment; filename="gaitloop-study.zip"'})
+        data = exports.to_json(tables)
+        media, name = "application/json", "gaitloop-study.json"
+    else:
+        data = exports.to_zip_bytes(db, tables, signals=signals)
+        media, name = "application/zip", "gaitloop-study.zip"
+    with write_session(request) as w:
+        audit.record(w, who, "study.export", "study", None, None,
+                     {"format": format, "signals": signals, **flt.to_dict()})
+    return Response(data, media_type=media,
+                    headers={"Content-Disposition": f'attachment; filename="{name}"'})
 
 
 @router.get("/report", response_class=HTMLResponse,
