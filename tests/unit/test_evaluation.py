@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from gaitloop.core.crossval import cross_validate
-from gaitloop.core.evaluation import aggregate, make_splits, table3, table4, table5_case
+from gaitloop.core.evaluation import (
+    aggregate,
+    make_splits,
+    subject_splits,
+    table3,
+    table4,
+    table5_case,
+)
 from gaitloop.core.model import Hyperparameters
 from gaitloop.core.reward import RewardModel
 from gaitloop.core.settings import SETTING_KEYS
@@ -85,6 +92,24 @@ def test_splits_keep_conditions_together() -> None:
         assert len(set(keys[val])) == round(0.2 * 96)
     again = make_splits(ds, 5, seed=3)
     assert all(np.array_equal(a[1], b[1]) for a, b in zip(splits, again, strict=True))
+
+
+def test_subject_splits_hold_out_whole_subjects() -> None:
+    ds = synthetic_study(n_subjects=5, raters=2, seed=1)
+    splits = subject_splits(ds, folds=2, seed=3, repeats=2)
+    assert len(splits) == 4
+    for rep in (splits[:2], splits[2:]):
+        validated = [set(ds.subject[val]) for _, val in rep]
+        assert sorted(len(v) for v in validated) == [2, 3]  # 5 subjects in two folds
+        assert set.union(*validated) == set(ds.subjects()) and not validated[0] & validated[1]
+        for train, val in rep:
+            assert not set(ds.subject[train]) & set(ds.subject[val])
+            assert len(train) + len(val) == len(ds)
+    assert set(ds.subject[splits[0][1]]) != set(ds.subject[splits[2][1]]) or set(
+        ds.subject[splits[1][1]]
+    ) != set(ds.subject[splits[3][1]])  # the second repeat reshuffles (true for this seed)
+    with pytest.raises(ValueError, match="folds"):
+        subject_splits(ds, folds=6, seed=0)
 
 
 def test_cross_validate_small_serial() -> None:

@@ -47,6 +47,7 @@ __all__ = [
     "aggregate",
     "cross_validate",
     "make_splits",
+    "subject_splits",
     "table3",
     "table4",
     "table5",
@@ -194,6 +195,30 @@ def make_splits(
         is_val[rng.choice(uniq.size, n_val, replace=False)] = True
         row_val = is_val[inverse]
         out.append((np.flatnonzero(~row_val), np.flatnonzero(row_val)))
+    return out
+
+
+def subject_splits(
+    dataset: Dataset, folds: int, seed: int, repeats: int = 1
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Subject-held-out splits: the subjects are shuffled and cut into ``folds`` groups of
+    (nearly) equal size, each group is the validation side once; ``repeats`` reshuffles.
+
+    Returns:
+        [(train_row_indices, validation_row_indices)] × (folds · repeats), reproducible from
+        ``seed``; every subject is validated exactly once per repeat.
+    """
+    subjects = np.asarray(dataset.subjects())
+    if not 2 <= folds <= subjects.size:
+        raise ValueError(f"folds must lie in 2..{subjects.size} (the number of subjects), got {folds}")
+    if repeats < 1:
+        raise ValueError(f"repeats must be ≥ 1, got {repeats}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(repeats):
+        for group in np.array_split(rng.permutation(subjects), folds):
+            is_val = np.isin(dataset.subject, group)
+            out.append((np.flatnonzero(~is_val), np.flatnonzero(is_val)))
     return out
 
 

@@ -35,13 +35,15 @@ FORMAT_VERSION = 1
 class Hyperparameters:
     """Hyperparameters of the method.
 
-    The defaults were chosen by cross-validation on the synthetic study of
-    :mod:`gaitloop.core.synthetic` with ``bench/tune_defaults.py`` (docs/method.md, "Choosing
-    the defaults"): the grid point with the best Table V overall Case-1 rate for S = 2, λ1 = λ2
-    = 1 preferred over 3 (same Case-1 rate within noise, Table III Δr̄_32 closer to 1).
+    The defaults were re-checked on the simulated 16-subject study with subject-held-out folds
+    (``bench/tune_heldout.py``) and closed-loop trials on unseen virtual subjects
+    (docs/method.md §7): S = 3, because with S = 2 the HS and TO reward models collapse to
+    constants on held-out subjects and the closed loop reaches the target less often (31 % vs
+    51 % of 100 trials); λ1 = λ2 = 1, λ3 = 10, α = 1, β = 0.03 kept (no candidate was better
+    beyond noise; larger λ3 only scores higher by turning the law into mean reversion).
 
     Attributes:
-        levels: S, 2 (binary, as the paper's closed loop) or 3.
+        levels: S, 3 (ratings 1..3) or 2 (binary, as the paper's closed loop).
         l1_quadratic: λ1 of eq. (5) (elementwise L1 on W).
         l1_linear: λ2 of eq. (5) (L1 on w).
         l1_steady: λ3 of eq. (7) (L1 on M).
@@ -50,7 +52,7 @@ class Hyperparameters:
         eps: W ⪯ −εI margin.
     """
 
-    levels: int = 2
+    levels: int = 3
     l1_quadratic: float = 1.0
     l1_linear: float = 1.0
     l1_steady: float = 10.0
