@@ -88,20 +88,34 @@ _MARK_CONTROLS = """() => {
         name: (el.getAttribute('aria-label') || el.textContent || el.id || el.name || '').trim().slice(0, 60) }));
 }"""
 
+# The focused element must show an outline at least 2 px wide whose colour has a contrast of at
+# least 3:1 with the background around it (WCAG 2.1 SC 2.4.7 Focus Visible with SC 1.4.11
+# Non-text Contrast; relative luminance and contrast ratio as defined in WCAG 2.1).
 _FOCUSED = """() => {
     const el = document.activeElement;
     if (!el || el === document.body) return null;
+    const rgb = (c) => (c.match(/[\\d.]+/g) || []).map(Number);
+    const lum = ([r, g, b]) => [r, g, b].map((v) => { v /= 255;
+        return v <= 0.04045 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4; })
+        .reduce((a, v, i) => a + v * [0.2126, 0.7152, 0.0722][i], 0);
+    let bg = [255, 255, 255];
+    for (let p = el.parentElement; p; p = p.parentElement) {
+        const c = rgb(getComputedStyle(p).backgroundColor);
+        if (c.length === 3 || (c.length === 4 && c[3] > 0.5)) { bg = c.slice(0, 3); break; }
+    }
     const s = getComputedStyle(el);
+    const [l1, l2] = [lum(rgb(s.outlineColor).slice(0, 3)), lum(bg)].sort((a, b) => b - a);
+    const contrast = (l1 + 0.05) / (l2 + 0.05);
     const outline = s.outlineStyle !== 'none' && parseFloat(s.outlineWidth) >= 2;
     return { i: el.getAttribute('data-a11y-control'), tag: el.tagName.toLowerCase(),
-             visible: outline || s.boxShadow !== 'none',
+             visible: outline && contrast >= 3, contrast: Math.round(contrast * 100) / 100,
              name: (el.getAttribute('aria-label') || el.textContent || el.id || '').trim().slice(0, 60) };
 }"""
 
 
 def tab_order(page, max_presses: int = 400) -> dict:  # type: ignore[no-untyped-def]
     """Press Tab from the top of the page until the focus wraps; returns the controls that were
-    never reached and the reached ones without a visible focus indicator."""
+    never reached and the reached ones without a visible focus indicator (see ``_FOCUSED``)."""
     controls = page.evaluate(_MARK_CONTROLS)
     page.evaluate("() => { document.activeElement?.blur(); window.scrollTo(0, 0); }")
     page.locator("body").focus()

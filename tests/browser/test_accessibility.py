@@ -86,6 +86,7 @@ def test_therapist_views(app_server, page) -> None:  # type: ignore[no-untyped-d
         "timer": page.get_by_test_id("timer-seconds"),
     }, touch={
         "phase pads": pads,
+        "set buttons": page.locator(".set-btn"),
         "save": page.get_by_role("button", name="Save ratings"),
         "next set": page.get_by_role("button", name="Next set →"),
         "start/restart set": page.locator(".timer-box button"),

@@ -111,9 +111,12 @@ def test_the_clinician_page_shows_the_embedded_viewer(browser, embedding_page, d
         first = cv.sample
         assert _wait(lambda: cv.sample != first, 10), "the legs do not move"
         # the GUI panel in the iframe shows the trial, the recommendation and the ghost's source
+        # (which change the demo model recommends follows the recommender, so only its form is
+        # checked: "Recommendation: Knee ROM 50° → 53°" or the stop)
         frame.wait_for_function(
-            "() => ['Trial 14 · S-DEMO · virtual device', 'Recommendation: Body-weight support',"
-            " 'Ghost: the virtual Lokomat'].every(t => document.body.innerText.includes(t))",
+            "() => ['Trial 14 · S-DEMO · virtual device', 'Ghost: the virtual Lokomat']"
+            ".every(t => document.body.innerText.includes(t))"
+            " && /Recommendation: (\\S.* → \\S|stop)/.test(document.body.innerText)",
             timeout=30_000, polling=500)
         time.sleep(1.0)  # let the software renderer draw a few frames
         IMAGES.mkdir(parents=True, exist_ok=True)

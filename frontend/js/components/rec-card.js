@@ -81,7 +81,7 @@ export function recCard(meta, handlers) {
           h("p.small.muted", `${t.transient_s} s to steady walking, then ${t.trial_measure_s} s of measurement${factor}. The recommendation appears here by itself.`))));
       return;
     }
-    const rewards = h("div.rewards", { "aria-label": "Predicted reward by phase" }, meta.phases.map((ph) => h("span.reward", `${ph.code} ${Number(rec.predicted_rewards?.[ph.code] ?? NaN).toFixed(2).replace("-", "−")}`)));
+    const rewards = h("div.rewards", { role: "group", "aria-label": "Predicted reward by phase" }, meta.phases.map((ph) => h("span.reward", `${ph.code} ${Number(rec.predicted_rewards?.[ph.code] ?? NaN).toFixed(2).replace("-", "−")}`)));
     if (rec.stop || !rec.setting) {
       applyBtn.disabled = true;
       applyBtn.textContent = "Nothing to apply";
