@@ -31,14 +31,22 @@ gains more than ``min_gain`` ("converged": the model sees nothing worth a step),
 ("blocked"). ``margin``, ``min_gain`` and ``max_steps`` are tuned on simulated closed-loop trials of
 the *training* subjects (``gaitloop.sim.tuning``), never on Table V or on test subjects.
 
+Subject-IPG target (``target``; :mod:`gaitloop.core.ipg_model`): every measurement gives an
+estimate of the subject's own physiological settings; the estimates of the trial's last
+``ipg_pool`` visits (or its ``ipg_best`` best-rated ones) are averaged, and while some setting is
+more than ``target_tol`` grid steps from that estimate the strategy steps the setting with the
+largest gap (as many grid steps as the gap, up to ``max_steps``); within tolerance everywhere, the
+reward utility below decides. Without an estimator in the bundle: the utility only.
+
 Per-subject adaptation (:mod:`gaitloop.core.forward_adapt`, ``adapt``; only when the context
 carries the therapist's ratings): phases rated 3 earn nothing and pay ``keep_weight`` per unit of
 predicted drop; phases below 3 use the population reward plus a per-subject offset learnt from the
 trial's ratings; a step after which the ratings sum fell by ≥ ``revert_drop`` is undone; settings
 already visited in the trial are not proposed again; the model-based ``margin`` stop is replaced by
-"stop when the therapist rated all four phases 3" (``stop_when_rated``); when no candidate gains
-``min_gain`` the strategy stops or (``stuck_fallback="mean_reversion"``) steps towards the
-training population's mean IPG. Without ratings the strategy is exactly the population one.
+"stop when the therapist rated all four phases 3" (``stop_when_rated``); while the ratings say
+"not yet" the threshold is ``min_gain_rated`` (−1 by default: the best unvisited step is taken, a
+ratings-guided local search); with ``stuck_fallback="mean_reversion"`` a step towards the
+training population's mean IPG instead. Without ratings the strategy is the population one.
 
 Confidence: an ensemble of members fitted on bootstrap resamples of the training subjects (reward
 models and forward model both refitted); every member runs the same choice; ``confidence`` is the
@@ -205,19 +213,23 @@ class _Median:
         return np.median([mdl.predict(x48, s_norm) for mdl in self.models], axis=0)
 
 
-def _pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0) -> np.ndarray:
+def _pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0, best: int = 0) -> np.ndarray:
     """Normalised IPG estimate (7,) averaged over the trial's visits with features (the ``last``
     ones only when > 0)."""
-    visits = [(v.features, v.settings) for v in ctx.history if v.features is not None]
-    visits.append((ctx.features, ctx.settings))
-    if last > 0:
+    visits = [(v.features, v.settings, v.ratings) for v in ctx.history if v.features is not None]
+    visits.append((ctx.features, ctx.settings, ctx.ratings))
+    if best and all(r is not None for _, _, r in visits):  # the best-rated ones (latest on ties)
+        rank = sorted(range(len(visits)), key=lambda i: (int(np.sum(visits[i][2])), i))
+        visits = [visits[i] for i in sorted(rank[-best:])]
+    elif last > 0:
         visits = visits[-last:]
     return np.mean([ipg.predict(scale(np.asarray(f, float)).reshape(-1), normalise(as_array(u)))
-                    for f, u in visits], axis=0)
+                    for f, u, _ in visits], axis=0)
 
 
 def _target_step(est_norm: np.ndarray, current: np.ndarray, cfg: ForwardConfig,
-                 cands: list[Candidate], gains: np.ndarray, mean_norm: np.ndarray | None) -> Candidate | None:
+                 cands: list[Candidate], gains: np.ndarray, mean_norm: np.ndarray | None,
+                 ) -> Candidate | None:
     """The candidate towards the IPG estimate: the setting with the largest gap in grid steps
     (> ``target_tol``), as many grid steps as the rounded gap allows; None when within
     tolerance everywhere (or nothing feasible goes there). ``target_weight`` shrinks the
@@ -320,7 +332,7 @@ class ForwardRecommender:
         def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
             if not cfg.target or ipg is None:
                 return None
-            return _target_step(_pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool), current, cfg, cands,
+            return _target_step(_pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best), current, cfg, cands,
                                 g, mean_norm)
 
         main_ipg = bundle.ipg

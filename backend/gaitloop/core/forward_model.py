@@ -129,6 +129,7 @@ class ForwardConfig:
     target_tol: float = 0.5
     ipg_l2: float = 1.0
     ipg_pool: int = 2  # pool the estimates of the last k visits (0: all visits of the trial)
+    ipg_best: int = 0  # instead pool the k best-rated visits (0: off)
     target_weight: tuple[float, ...] = (1.0,) * 7  # shrink the estimate to the population mean
     target_veto: float | None = None  # skip target steps whose utility gain is below −veto
     target_bagged: bool = False  # the median of the main and the members' estimates

@@ -29,13 +29,13 @@ from .trials import run_trial, summarise
 
 __all__ = ["DEFAULT_GRID", "HISTORY_GRID", "training_subjects", "tune_forward", "tune_forward_held_out"]
 
-# The per-subject strategy (IPG estimate + ratings; docs/recommender.md): how many visits to pool,
-# whether to revert a step after which the ratings sum fell by 2, and the population strategy
-# without the IPG estimate (ratings adaptation only) for comparison.
+# The per-subject strategy (IPG estimate + ratings; docs/recommender.md): which visits to pool
+# (last 2, last 1, the 2 best-rated), whether to revert a step after which the ratings sum fell
+# by 2, and the strategy without the IPG estimate (ratings adaptation only) for comparison.
 HISTORY_GRID: tuple[Mapping[str, Any], ...] = (
     {},
     {"ipg_pool": 1},
-    {"ipg_pool": 0},
+    {"ipg_best": 2},
     {"revert_drop": 2},
     {"target": False},
 )
