@@ -27,14 +27,14 @@ Usage in a router::
 from __future__ import annotations
 
 import hmac
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Literal
 
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
-from gaitloop.api.deps import get_db
+from gaitloop.api.deps import begin_request_session, get_db
 from gaitloop.api.errors import APIError
 from gaitloop.db.models import ROLES
 from gaitloop.services import auth as auth_service
@@ -122,6 +122,7 @@ def current_principal(request: Request, db: Session = Depends(get_db, scope="fun
     cached = getattr(request.state, "principal", None)
     if isinstance(cached, Principal):
         return cached
+    begin_request_session(request, db)  # the request's first query: a read for GET routes
     if "authorization" in request.headers:
         principal = _bearer(request, db)
     else:
@@ -130,7 +131,7 @@ def current_principal(request: Request, db: Session = Depends(get_db, scope="fun
     return principal
 
 
-def require_roles(*roles: str, read: bool = False) -> Callable[..., Principal]:
+def require_roles(*roles: str, read: bool = False) -> Callable[..., Awaitable[Principal]]:
     """A dependency admitting callers whose role is in ``roles``.
 
     Args:
@@ -148,7 +149,9 @@ def require_roles(*roles: str, read: bool = False) -> Callable[..., Principal]:
         raise ValueError(f"unknown role(s) {unknown}")
     allowed = frozenset(roles)
 
-    def dependency(request: Request, principal: Principal = Depends(current_principal)) -> Principal:
+    # async: a pure check, so it runs on the loop instead of costing a worker-thread hop
+    async def dependency(request: Request,
+                         principal: Principal = Depends(current_principal)) -> Principal:
         if principal.role in allowed:
             return principal
         if read and principal.role == READ_ROLE and request.method in SAFE_METHODS:
@@ -164,7 +167,7 @@ def require_roles(*roles: str, read: bool = False) -> Callable[..., Principal]:
     return dependency
 
 
-def require_device(*user_roles: str) -> Callable[..., Principal]:
+def require_device(*user_roles: str) -> Callable[..., Awaitable[Principal]]:
     """A dependency admitting device tokens (scope ``ingest``).
 
     By default only devices are admitted. Pass user roles (e.g. ``require_device("admin")``) to

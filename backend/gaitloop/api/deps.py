@@ -13,12 +13,12 @@ from collections.abc import AsyncIterator, Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
-from fastapi import Depends, Request
+from fastapi import Request
 from sqlalchemy.orm import Session
 
 from gaitloop.db.engine import mark_read_only
 
-__all__ = ["get_db", "reads_only", "write_session"]
+__all__ = ["begin_request_session", "get_db", "reads_only", "write_session"]
 
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 _MARK = "__gaitloop_reads_only__"
@@ -32,14 +32,20 @@ def reads_only(endpoint: F) -> F:
     return endpoint
 
 
-async def _request_session(request: Request) -> AsyncIterator[Session]:
+async def get_db(request: Request) -> AsyncIterator[Session]:
     """A session committed when the route returns normally, rolled back on any exception.
+
+    Always declare it as ``Depends(get_db, scope="function")``: then the commit happens before
+    the response is sent, so a failed commit becomes an error response instead of a 2xx for
+    data that was never stored. (Mixing scopes would give a request two sessions.)
 
     It is an ``async`` dependency on purpose: its set-up and tear-down run on the event loop, not
     in the worker-thread pool. The transaction (on SQLite: the write lock) lives from the route's
     first statement to the commit here; if the commit needed a pool thread while every pool thread
     waited for that lock, requests would deadlock until the busy timeout. Creating a session does
     not connect, and committing a transaction that already holds its lock takes milliseconds.
+    Whether it reads only is settled by :func:`begin_request_session`, called by the first
+    dependency that queries (``current_principal``) in a worker thread — never on the loop.
     """
     factory = request.app.state.session_factory
     session: Session = factory()
@@ -53,19 +59,18 @@ async def _request_session(request: Request) -> AsyncIterator[Session]:
         session.close()
 
 
-def get_db(request: Request,
-           session: Session = Depends(_request_session, scope="function")) -> Session:
-    """The request's session (see :func:`_request_session`), read-only for reads.
+def begin_request_session(request: Request, session: Session) -> Session:
+    """Begin the request's transaction as a read for GET/HEAD and :func:`reads_only` routes.
 
-    Always declare it as ``Depends(get_db, scope="function")``: then the commit happens before
-    the response is sent, so a failed commit becomes an error response instead of a 2xx for
-    data that was never stored. (Mixing scopes would give a request two sessions.)
-
-    A sync dependency, so that a read session's connection (begun read-only before any
-    statement) is taken in the worker thread, never on the event loop.
+    Call before the session's first statement (idempotent); it connects, so call it in a
+    worker thread.
     """
-    if request.method in READ_METHODS or getattr(request.scope.get("endpoint"), _MARK, False):
-        mark_read_only(session)
+    if session.info.get(_MARK) is None:
+        ro = request.method in READ_METHODS or getattr(request.scope.get("endpoint"), _MARK,
+                                                       False)
+        session.info[_MARK] = ro
+        if ro:
+            mark_read_only(session)
     return session
 
 

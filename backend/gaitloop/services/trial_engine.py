@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,12 +71,26 @@ class _Runtime:
     measured_at: float | None = None  # monotonic time the measurement completed (latency bench)
 
 
+COMPLETION_WORKERS = 2  # threads that turn completed measurements into recommendations
+
+
 class TrialEngine:
+    """Live trials of this process.
+
+    A completed measurement is handed to a small pool of worker threads (features, storage,
+    recommendation) instead of being processed on the thread that delivered the chunk: when
+    many trials complete at once, a few busy threads finish them one after another while the
+    event loop and the ingest requests keep getting the interpreter — fifty threads crunching
+    at once would starve the loop that sends the events (Python runs one thread at a time).
+    """
+
     def __init__(self, factory: sessionmaker[Session], config: EngineConfig | None = None) -> None:
         self.factory = factory
         self.config = config or EngineConfig()
         self._runtimes: dict[int, _Runtime] = {}
         self._lock = threading.Lock()
+        self._completions = ThreadPoolExecutor(COMPLETION_WORKERS,
+                                               thread_name_prefix="gaitloop-measure")
 
     # --- lifecycle ------------------------------------------------------------------------
     def runtime(self, trial_id: int) -> _Runtime:
@@ -130,6 +145,7 @@ class TrialEngine:
     def close(self) -> None:
         for trial_id in list(self._runtimes):
             self.stop(trial_id)
+        self._completions.shutdown(wait=True)
 
     def active_trials(self) -> list[int]:
         with self._lock:
@@ -197,8 +213,19 @@ class TrialEngine:
             rt.chunks, rt.n, rt.measuring = [], 0, False
             step_index = rt.step_index
         rt.measured_at = time.monotonic()
-        self._measurement_complete(rt, step_index, recording)
+        self._completions.submit(self._complete_logged, rt, step_index, recording)
         return {"accepted": n, "measuring": False, "measured_step": step_index}
+
+    def _complete_logged(self, rt: _Runtime, step_index: int, recording: Recording) -> None:
+        try:
+            self._measurement_complete(rt, step_index, recording)
+        except Exception:  # reported, never silently lost; the step can be measured again
+            log.exception("trial %s step %s: measurement could not be processed",
+                          rt.trial_id, step_index)
+            with self._lock:
+                live = self._runtimes.get(rt.trial_id) is rt
+            if live:
+                self.settings_took_effect(rt.trial_id, step_index)
 
     def _publish_plot(
         self, rt: _Runtime, ch: dict[str, np.ndarray], fs: float, progress: float | None
