@@ -7,6 +7,7 @@ import threading
 from typing import Any
 
 import numpy as np
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop.core.control import (
@@ -16,12 +17,33 @@ from gaitloop.core.control import (
     Recommendation,
     Recommender,
     StepContext,
+    Visit,
 )
 from gaitloop.core.model import TrainedModel
+from gaitloop.core.phases import PHASES
 from gaitloop.core.settings import as_array
-from gaitloop.db.models import ModelVersion, StudySession, Subject, Trial, TrialStep
+from gaitloop.db.models import (
+    Condition,
+    ModelVersion,
+    Rating,
+    Recording,
+    StudySession,
+    Subject,
+    Trial,
+    TrialStep,
+)
+from gaitloop.services.feature_store import mean_matrix
 
-__all__ = ["load_model", "recommender_for", "recommend_for_trial", "recommendation_dict"]
+# strategies that read the trial's ratings and earlier visits (StepContext.ratings / history)
+HISTORY_STRATEGIES = frozenset({"forward"})
+
+__all__ = [
+    "load_model",
+    "recommend_for_trial",
+    "recommendation_dict",
+    "recommender_for",
+    "trial_history",
+]
 
 _lock = threading.Lock()
 _models: dict[int, TrainedModel] = {}
@@ -44,7 +66,7 @@ def recommender_for(row: ModelVersion, strategy: str, seed: int = 0) -> Recommen
     if strategy == "paper":
         return PaperRecommender(load_model(row))
     if strategy == "forward":
-        from gaitloop.core.forward import ForwardRecommender  # noqa: PLC0415
+        from gaitloop.core.forward import ForwardRecommender
 
         return ForwardRecommender(load_model(row))  # ValueError without a forward bundle
     if strategy == "mean_reversion":
@@ -88,12 +110,46 @@ def recommendation_dict(rec: Recommendation, model_version: int | None) -> dict[
     return out
 
 
+def _phase_ratings(session: Session, condition_id: int) -> np.ndarray | None:
+    """(4,) ratings of a condition in PHASES order (median over raters), None unless every phase
+    is rated."""
+    by_phase: dict[str, list[int]] = {}
+    for r in session.scalars(select(Rating).where(Rating.condition_id == condition_id)):
+        by_phase.setdefault(r.phase, []).append(int(r.value))
+    if any(p.value not in by_phase for p in PHASES):
+        return None
+    return np.array([int(np.median(by_phase[p.value])) for p in PHASES])
+
+
+def trial_history(
+    session: Session, trial: Trial, step: TrialStep
+) -> tuple[np.ndarray | None, tuple[Visit, ...]]:
+    """(ratings of the current step's condition or None, the trial's earlier visits) — settings,
+    ratings and stored mean features of every earlier step, oldest first."""
+    rows = session.scalars(select(TrialStep).where(TrialStep.trial_id == trial.id,
+                                                   TrialStep.index < step.index)
+                           .order_by(TrialStep.index))
+    visits = []
+    for row in rows:
+        if row.condition_id is None:
+            continue
+        cond = session.get(Condition, row.condition_id)
+        rec = session.scalars(select(Recording).where(Recording.condition_id == cond.id)
+                              .order_by(Recording.id.desc()).limit(1)).first()
+        features = mean_matrix(rec.features) if rec is not None and rec.features else None
+        visits.append(Visit(as_array(cond.settings), _phase_ratings(session, cond.id), features))
+    now = None if step.condition_id is None else _phase_ratings(session, step.condition_id)
+    return now, tuple(visits)
+
+
 def recommend_for_trial(
     session: Session, trial: Trial, step: TrialStep, features: np.ndarray
 ) -> dict[str, Any]:
     """The trial strategy's recommendation for raw mean-of-legs features (4, 12)."""
     row = session.get(ModelVersion, trial.model_id)
     subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
+    ratings, history = (trial_history(session, trial, step) if trial.strategy in HISTORY_STRATEGIES
+                        else (None, ()))
     rec = recommender_for(row, trial.strategy, seed=trial.id * 1000 + step.index).recommend(
         StepContext(
             features=features,
@@ -101,6 +157,8 @@ def recommend_for_trial(
             locked=frozenset(trial.locked or ()),
             bounds=_bounds(subject),
             step_index=step.index,
+            ratings=ratings,
+            history=history,
         )
     )
     return recommendation_dict(rec, row.version)
