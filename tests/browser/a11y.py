@@ -215,12 +215,14 @@ def check_tablet_layout(page, where: str, key: dict | None = None,  # type: igno
 
 def audit_both_sizes(page, where: str, key: dict | None = None,  # type: ignore[no-untyped-def]
                      touch: dict | None = None, shot: str | None = None) -> None:
-    """Audit at 1280×800; at 1024×768 check the layout (:func:`check_tablet_layout`), save the
-    tablet screenshot ``shot`` for the guides and audit again (what is shown can change with the
-    width); then back to 1280×800."""
+    """Audit at 1280×800 (and no sideways scrolling there); at 1024×768 check the layout
+    (:func:`check_tablet_layout`), save the tablet screenshot ``shot`` for the guides and audit
+    again (what is shown can change with the width); then back to 1280×800."""
     from tests.browser.conftest import screenshot
 
     audit(page, f"{where} (1280×800)")
+    scroll_w, client_w = no_horizontal_scroll(page)
+    assert scroll_w <= client_w, f"{where} at 1280×800 scrolls sideways: {scroll_w} > {client_w} px"
     check_tablet_layout(page, where, key=key, touch=touch)
     if shot:
         page.evaluate("() => document.activeElement?.blur()")  # no focus ring in the pictures
