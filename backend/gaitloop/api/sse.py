@@ -10,8 +10,9 @@ Where events come from: the table only on connect (the ``state`` snapshot or the
 ``Last-Event-ID``); after that the bus hands each committed event to the stream whole
 (:class:`~gaitloop.services.events.Persisted`, JSON encoded once for all clients), so a live
 client costs no query per event. The table is read again on a bare ``Wake`` (an event too large
-for a NOTIFY, a reconnected listener), when the client's queue overflowed, every ``POLL_S`` (events
-written by a process with no bus to this one), and when an event's ``prev`` (the stream's event
+for a NOTIFY, a reconnected listener), when the client's queue overflowed, every
+``bus.fallback_poll_s`` (2 s in-process: events written by a process with no bus to this one;
+15 s on PostgreSQL, whose NOTIFYs reach every listener), and when an event's ``prev`` (the stream's event
 before it) is newer than the last one sent — the client lacks one that only the table has. So
 events go out in id order, each once: the stream keeps the id of the last one sent.
 """
@@ -30,9 +31,7 @@ from starlette.concurrency import run_in_threadpool
 from gaitloop.db.engine import read_only
 from gaitloop.services import events as ev
 
-__all__ = ["POLL_S", "event_stream_response", "parse_last_event_id"]
-
-POLL_S = 2.0  # re-read the table after this long without news: a lost signal costs at most this
+__all__ = ["event_stream_response", "parse_last_event_id"]
 
 
 def parse_last_event_id(request: Request) -> int | None:
@@ -75,6 +74,7 @@ def event_stream_response(
 
     async def generate() -> AsyncIterator[ServerSentEvent]:
         bus = ev.get_bus()
+        poll_s = bus.fallback_poll_s
         sub = bus.subscribe([stream])  # before reading, so nothing falls between read and wait
         try:
             if last_seen is None:
@@ -87,7 +87,7 @@ def event_stream_response(
             loop = asyncio.get_running_loop()
             reread, read_at = True, 0.0  # first, replay what the client missed
             while True:
-                if reread or sub.lagged or loop.time() - read_at >= POLL_S:
+                if reread or sub.lagged or loop.time() - read_at >= poll_s:
                     reread, sub.lagged, read_at = False, False, loop.time()
                     while True:  # in pages: a long absence may have missed many
                         rows = await run_in_threadpool(fetch, last)
@@ -96,7 +96,7 @@ def event_stream_response(
                             yield ServerSentEvent(data=data, event=kind, id=str(eid))
                         if len(rows) < ev.REPLAY_PAGE:
                             break
-                item = await sub.get(max(0.0, read_at + POLL_S - loop.time()))
+                item = await sub.get(max(0.0, read_at + poll_s - loop.time()))
                 if item is None:
                     if await request.is_disconnected():
                         return

@@ -203,6 +203,7 @@ class CallbackSubscription:
 
 class EventBus(Protocol):
     registry: _Registry
+    fallback_poll_s: float
 
     def subscribe(self, streams: Iterable[str]) -> Subscription: ...
     def unsubscribe(self, sub: Subscription) -> None: ...
@@ -248,7 +249,15 @@ class _Registry:
 
 
 class RegistryBus:
-    """What every bus shares: the process's subscribers and how they (un)subscribe."""
+    """What every bus shares: the process's subscribers and how they (un)subscribe.
+
+    ``fallback_poll_s``: how often an SSE stream re-reads the table without news. In-process
+    (SQLite) 2 s — a job worker is another process with no bus to the app, its events are found
+    only so. PostgreSQL delivers every NOTIFY to a connected listener (and a listener that
+    reconnects wakes every stream), so there the poll is only a last resort.
+    """
+
+    fallback_poll_s = 2.0
 
     def __init__(self) -> None:
         self.registry = _Registry()

@@ -84,6 +84,8 @@ class PostgresBus(RegistryBus):
     """One LISTEN connection per process feeds the process's subscribers; one sender thread
     batches the process's ephemeral events out to the others."""
 
+    fallback_poll_s = 15.0  # NOTIFYs reach a connected listener; reconnects wake every stream
+
     def __init__(self, database_url: str) -> None:
         super().__init__()
         self._dsn = conninfo(database_url)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop.core import settings as core_settings
@@ -177,8 +177,12 @@ def step_by_index(session: Session, trial_id: int, index: int) -> TrialStep:
 
 
 def current_step(session: Session, trial_id: int) -> TrialStep:
-    idx = session.scalar(select(func.max(TrialStep.index)).where(TrialStep.trial_id == trial_id))
-    return step_by_index(session, trial_id, int(idx or 0))
+    """The trial's latest step (one query)."""
+    step = session.scalar(select(TrialStep).where(TrialStep.trial_id == trial_id)
+                          .order_by(TrialStep.index.desc()).limit(1))
+    if step is None:
+        raise TrialError(404, "not_found", f"trial {trial_id} has no step 0")
+    return step
 
 
 def respond(
