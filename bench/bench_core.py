@@ -178,7 +178,8 @@ def main() -> None:
           f" → 500 splits on 2 free cores ≈ {500 * cpu_split / 2:.0f} s")
 
     workers = default_workers()
-    print(f"\ncross-validation: {args.cv} splits × 4 phases × S∈{{3,2}} on {workers} worker processes")
+    print(f"\ncross-validation: {args.cv} splits × 4 phases × S∈{{3,2}} on {workers} worker processes"
+          f" (load average now: {os.getloadavg()[0]:.2f})")
     t = time.perf_counter()
     cv = cross_validate(study, splits=args.cv, seed=0, workers=workers, progress=progress_bar)
     wall = time.perf_counter() - t
