@@ -86,11 +86,20 @@ def make_session_factory(engine: Engine) -> sessionmaker[Session]:
 
 
 def mark_read_only(session: Session) -> Session:
-    """Make ``session``'s next transaction a read (SQLite: BEGIN DEFERRED; no-op elsewhere).
+    """Make ``session``'s next transaction a read.
 
+    SQLite: ``BEGIN DEFERRED`` with ``PRAGMA query_only`` (no write lock; a write fails).
+    PostgreSQL: autocommit — under READ COMMITTED every statement has its own snapshot anyway,
+    so a read loses nothing and saves the BEGIN and COMMIT round trips (writes are not refused
+    there: the SQLite tests catch a read route that writes). A session bound to a connection
+    already in a transaction (the tests' savepoint sessions) is left as it is.
     Must be called before the session's first statement.
     """
-    session.connection(execution_options={READ_ONLY_OPTION: True})
+    options: dict[str, object] = {READ_ONLY_OPTION: True}
+    bind = session.get_bind()
+    if isinstance(bind, Engine) and bind.dialect.name == "postgresql":
+        options["isolation_level"] = "AUTOCOMMIT"
+    session.connection(execution_options=options)
     return session
 
 
