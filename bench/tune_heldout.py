@@ -37,11 +37,19 @@ import numpy as np
 
 from gaitloop.core.control import StepContext
 from gaitloop.core.dataset import Dataset
-from gaitloop.core.evaluation import subject_splits, table3, table5, table5_case, table5_percentages
+from gaitloop.core.evaluation import (
+    subject_splits,
+    table3,
+    table4,
+    table5,
+    table5_case,
+    table5_percentages,
+)
 from gaitloop.core.model import Hyperparameters, fit_rewards, fit_steady, fitter_for
 from gaitloop.core.phases import PHASES
 from gaitloop.core.reward import RewardFitError
 from gaitloop.core.scaling import Scaler
+from gaitloop.core.settings import normalise
 from gaitloop.core.strategies import MeanReversionRecommender
 
 LEVELS = (2, 3)
@@ -155,6 +163,7 @@ def main() -> None:
     t5: dict[tuple, list[dict]] = {}
     rew: dict[tuple, list[dict]] = {}
     refs: dict[str, list[float]] = {}
+    t4: dict[float, list[tuple[float, int]]] = {}
     t0 = time.perf_counter()
     for k, (train, val) in enumerate(splits):
         part = ds.subset(train)
@@ -164,6 +173,9 @@ def main() -> None:
         first = np.sort(np.unique(keys[val], return_index=True)[1])
         Xc, s_phys, s_ex = Xv[first], ds.settings[val][first], phys[val][first]
         steadies = {l3: fit_steady(part, X, Hyperparameters(l1_steady=l3)) for l3 in L1_STEADY}
+        for l3, st in steadies.items():
+            t4.setdefault(l3, []).append((table4(st, Xc.reshape(len(first), -1), normalise(s_phys))["overall"],
+                                          int((st.M != 0).sum())))
         ref_rewards = None
         target = phys[train][np.unique(keys[train], return_index=True)[1]].mean(axis=0)
         mr = MeanReversionRecommender(target)
@@ -230,6 +242,9 @@ def main() -> None:
             (_, _, l3, a, b), folds = best[0]
             c1 = [f["C1"] for f in folds]
             print(f"  S={S} λ={lam:<4} → λ3={l3:<5} α={a:<4} β={b:<5} C1 {m(c1):5.1f} ± {np.nanstd(c1, ddof=1):4.1f}")
+    print("\nTable IV overall ē on held-out subjects (fraction of the range) and non-zeros of M per λ3:")
+    for l3, v in t4.items():
+        print(f"  λ3={l3:<5} ē = {m([e for e, _ in v]):.4f}, non-zeros {m([k for _, k in v]):.0f} of {7 * 48}")
     print("\nreferences without a reward model (Table V overall C1 on the same folds):")
     for name, v in refs.items():
         print(f"  {name:<22} C1 {m(v):5.1f} ± {np.nanstd(v, ddof=1):4.1f}")
