@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -63,13 +65,37 @@ def make_engine(url: str, **kwargs: object) -> Engine:
             cur.execute("PRAGMA busy_timeout=30000")
             cur.close()
 
+        writers = _WriterQueue()
+
         @event.listens_for(engine, "begin")
         def _on_begin(conn):  # type: ignore[no-untyped-def]
             ro = bool(conn.get_execution_options().get(READ_ONLY_OPTION))
             if conn.info.get(READ_ONLY_OPTION, False) != ro:  # per pooled connection
                 conn.exec_driver_sql(f"PRAGMA query_only={int(ro)}")  # a write fails loudly
                 conn.info[READ_ONLY_OPTION] = ro
-            conn.exec_driver_sql(f"BEGIN {'DEFERRED' if ro else 'IMMEDIATE'}")
+            if not ro:
+                writers.enter(conn.info)
+            try:
+                conn.exec_driver_sql(f"BEGIN {'DEFERRED' if ro else 'IMMEDIATE'}")
+            except BaseException:
+                writers.leave(conn.info)
+                raise
+
+        @event.listens_for(engine, "commit")
+        @event.listens_for(engine, "rollback")
+        def _on_end(conn):  # type: ignore[no-untyped-def]
+            # just before the DBAPI commit/rollback: a waiter may meet SQLite's lock for the
+            # moment the commit takes (a 1 ms sleep), but after-commit hooks that write (e.g.
+            # starting a virtual device) never wait on their own transaction's turn
+            writers.leave(conn.info)
+
+        @event.listens_for(engine, "checkin")
+        def _on_checkin(_dbapi_conn, record):  # type: ignore[no-untyped-def]
+            writers.leave(record.info)  # the transaction has ended (committed or rolled back)
+
+        @event.listens_for(engine, "invalidate")
+        def _on_invalidate(_dbapi_conn, record, _exc):  # type: ignore[no-untyped-def]
+            writers.leave(record.info)
 
         return engine
     kwargs.setdefault("pool_pre_ping", True)
@@ -78,6 +104,36 @@ def make_engine(url: str, **kwargs: object) -> Engine:
     kwargs.setdefault("pool_size", 10)
     kwargs.setdefault("max_overflow", 20)
     return create_engine(u, **kwargs)
+
+
+class _WriterQueue:
+    """Writers of one process take turns on a mutex before ``BEGIN IMMEDIATE``.
+
+    Without it they would meet at SQLite's lock, whose busy handler polls with sleeps of up to
+    100 ms: under many concurrent writers a waiter can oversleep every release and the tail
+    latency grows to seconds. On the mutex a waiter is woken the moment the writer before it
+    gives its connection back. (Writers in other processes still meet at SQLite's lock.)
+    The mutex is held from BEGIN to the COMMIT/ROLLBACK (or until the connection returns to the
+    pool or is invalidated, whichever comes first); a plain lock, since a request's transaction
+    is committed on the event loop, not the thread that began it.
+    """
+
+    KEY = "gaitloop_writer"
+
+    def __init__(self, timeout_s: float = 30.0) -> None:
+        self._lock = threading.Lock()
+        self._timeout_s = timeout_s
+
+    def enter(self, info: dict) -> None:  # type: ignore[type-arg]
+        if info.get(self.KEY):
+            return  # this connection already holds it (a second transaction before checkin)
+        if not self._lock.acquire(timeout=self._timeout_s):
+            raise sqlite3.OperationalError("database is locked (writer queue timeout)")
+        info[self.KEY] = True
+
+    def leave(self, info: dict) -> None:  # type: ignore[type-arg]
+        if info.pop(self.KEY, False):
+            self._lock.release()
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:
