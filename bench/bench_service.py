@@ -140,10 +140,11 @@ def encoded_chunks(fs: float, seconds: float, chunk: int) -> list[bytes]:
 
 async def one_trial(urls: list[str], k: int, token: str, clin_cookies: dict, csrf: str,
                     subject_id: int, rounds: int, chunks: list[bytes], out: dict,
-                    pace_s: float) -> None:
+                    pace_s: float, delay_s: float = 0.0) -> None:
     """Trial ``k``: its device sticks to app process ``k mod P``, its clinician (SSE client and
     requests) uses the next one, so with several processes every event crosses processes."""
     json_type = {"Content-Type": "application/json"}
+    await asyncio.sleep(delay_s)  # --stagger: trials start spread out instead of all at once
     async with httpx.AsyncClient(base_url=urls[(k + 1) % len(urls)], timeout=120,
                                  cookies=clin_cookies, headers={"X-CSRF-Token": csrf}) as clin:
         settings = {"hip_rom": 41, "hip_offset": 3, "knee_rom": 56, "knee_offset": 3,
@@ -213,14 +214,14 @@ async def one_trial(urls: list[str], k: int, token: str, clin_cookies: dict, csr
 
 def _client_process(args: tuple) -> dict[str, list[float]]:
     """One load-generator process: ``n`` trials on one asyncio loop."""
-    urls, token, cookies, csrf, n, rounds, pace_s = args
+    urls, token, cookies, csrf, n, rounds, pace_s, first, step, gap_s = args
     chunk_s = 0.5
     chunks = encoded_chunks(200.0, 45.0, int(200 * chunk_s))
     out: dict[str, list[float]] = {"measure": [], "bare_event": []}
 
     async def run() -> None:
         await asyncio.gather(*(one_trial(urls, k, token, cookies, csrf, 1, rounds, chunks, out,
-                                         pace_s) for k in range(n)))
+                                         pace_s, (first + k * step) * gap_s) for k in range(n)))
 
     asyncio.run(run())
     return out
@@ -236,7 +237,8 @@ async def _credentials(url: str, n_trials: int) -> tuple[str, dict, str]:
         return token, dict(clin.cookies), clin.headers["X-CSRF-Token"]
 
 
-def latency(urls: list[str], n_trials: int, rounds: int, speedup: float, processes: int) -> dict:
+def latency(urls: list[str], n_trials: int, rounds: int, speedup: float, processes: int,
+            stagger_s: float = 0.0) -> dict:
     """``n_trials`` live trials driven from ``processes`` load-generator processes (each its own
     interpreter: the generator's parsing must not queue behind the server's work or itself)."""
     from concurrent.futures import ProcessPoolExecutor
@@ -246,8 +248,10 @@ def latency(urls: list[str], n_trials: int, rounds: int, speedup: float, process
     processes = max(1, min(processes, n_trials))
     shares = [n_trials // processes + (i < n_trials % processes) for i in range(processes)]
     with ProcessPoolExecutor(processes) as pool:
+        gap_s = stagger_s / n_trials  # trial g starts g × gap_s after the first
         parts = list(pool.map(_client_process, [(urls, token, cookies, csrf, k, rounds,
-                                                 chunk_s / speedup) for k in shares]))
+                                                 chunk_s / speedup, i, processes, gap_s)
+                                                for i, k in enumerate(shares)]))
     out = {k: [v for p in parts for v in p[k]] for k in ("measure", "bare_event")}
     return {k: {"p50_ms": 1000 * pct(v, 50), "p99_ms": 1000 * pct(v, 99),
                 "max_ms": 1000 * max(v), "n": len(v)} for k, v in out.items()}
@@ -322,6 +326,9 @@ def main() -> None:
     ap.add_argument("--ratings", type=int, default=1200)
     ap.add_argument("--clients", type=int, default=2,
                     help="load-generator processes for the many-trial run")
+    ap.add_argument("--stagger", type=float, default=0.0,
+                    help="start the many trials spread evenly over this many seconds (0: all "
+                         "at once, so their measurements complete within about a second)")
     ap.add_argument("--parts", default="single,many,ratings",
                     help="comma-separated subset of single, many, ratings")
     ap.add_argument("--workers", type=int, default=1,
@@ -342,12 +349,14 @@ def main() -> None:
                 "database": env["GAITLOOP_DATABASE_URL"].split(":")[0],
                 "server_workers": args.workers,
                 "device_speedup": args.speedup,
+                "stagger_s": args.stagger,
             }
             if "single" in parts:
                 result["latency_1"] = latency(urls, 1, max(args.rounds, 5), args.speedup, 1)
             if "many" in parts:
                 result[f"latency_{args.trials}"] = latency(urls, args.trials, args.rounds,
-                                                           args.speedup, args.clients)
+                                                           args.speedup, args.clients,
+                                                           args.stagger)
             if "ratings" in parts:
                 result["ratings"] = asyncio.run(ratings_rate(urls, env, args.ratings))
             result["machine"]["load_after"] = os.getloadavg()
