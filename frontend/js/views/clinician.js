@@ -227,7 +227,7 @@ async function mountTrial(root, ctx, trialId) {
     pill.textContent = trial.state !== "running" ? trial.state : lost ? "reconnecting" : status === CONNECTION.live ? "live" : "connecting";
     connectionBanner("trial", lost, "Connection lost — reconnecting… Your answers are kept and sent once the connection is back.");
     if (status === CONNECTION.live && wasLost) {
-      api.get(`/trials/${trialId}`).then((t) => { trial = t; render(); }, () => {});
+      api.get(`/trials/${trialId}`).then((t) => { trial = newest(t, trial); render(); }, () => {});
     }
     wasLost = lost || (wasLost && status !== CONNECTION.live);
   }
@@ -332,6 +332,30 @@ async function mountTrial(root, ctx, trialId) {
     connectionBanner("trial", false);
     if (window.gaitloop.trialStream === stream) delete window.gaitloop.trialStream;
   };
+}
+
+/**
+ * A trial fetched after a reconnect may be older than the events the stream delivered while the
+ * request was under way (an answer logged just after the server read the trial): keep what cannot
+ * go back — answers, ratings, the therapist's mark, applied settings, later steps, a finished state.
+ */
+export function newest(fresh, known) {
+  const steps = fresh.steps.map((s) => {
+    const k = known.steps.find((x) => x.index === s.index);
+    if (!k) return s;
+    const out = { ...s };
+    if (!out.response && k.response) Object.assign(out, { response: k.response, response_reason: k.response_reason, response_by: k.response_by });
+    if ((out.ratings_sum === null || out.ratings_sum === undefined) && k.ratings_sum !== null && k.ratings_sum !== undefined) out.ratings_sum = k.ratings_sum;
+    if (!out.therapist_physiological && k.therapist_physiological) out.therapist_physiological = true;
+    if (!out.recommendation && k.recommendation) Object.assign(out, { recommendation: k.recommendation, algorithm_stop: k.algorithm_stop });
+    if (!out.applied_settings && k.applied_settings) Object.assign(out, { applied_settings: k.applied_settings, applied_change: k.applied_change });
+    return out;
+  });
+  const later = known.steps.filter((k) => !steps.some((s) => s.index === k.index));
+  const merged = { ...fresh, steps: [...steps, ...later].sort((a, b) => a.index - b.index) };
+  if (later.length) merged.current_settings = known.current_settings;
+  if (fresh.state === "running" && known.state !== "running") Object.assign(merged, { state: known.state, outcome: known.outcome });
+  return merged;
 }
 
 // --- 3D view (viser, on its own port; GET /trials/{id}/viewer says where) -------------------------

@@ -15,7 +15,7 @@ const ms = (c, d = 2, scale = 1) => (c && c.mean !== null && c.mean !== undefine
 
 function table(testid, label, head, rows) {
   return h("table", { "data-testid": testid, "aria-label": label },
-    h("thead", h("tr", head.map((t) => h("th", { scope: "col" }, t)))),
+    h("thead", h("tr", head.map((t, j) => h(j ? "th.num" : "th", { scope: "col" }, t)))),
     h("tbody", rows.map((r) => h("tr", { class: r[0] === "Overall" || r[0] === "Overall accuracy" ? "highlight" : null },
       r.map((c, j) => h(j ? "td.num" : "th", j ? {} : { scope: "row" }, String(c)))))));
 }

@@ -12,7 +12,7 @@ const num = (v, d = 1) => (v === null || v === undefined ? "–" : Number(v).toF
 
 function table(testid, head, rows, { overallLast = false, label = "" } = {}) {
   return h("table", { "data-testid": testid, "aria-label": label || null },
-    h("thead", h("tr", head.map((t) => h("th", { scope: "col" }, t)))),
+    h("thead", h("tr", head.map((t, j) => h(j ? "th.num" : "th", { scope: "col" }, t)))),
     h("tbody", rows.map((r, i) => h("tr", { class: overallLast && i === rows.length - 1 ? "highlight" : null },
       r.map((c, j) => h(j ? "td.num" : "th", j ? {} : { scope: "row" }, String(c)))))));
 }
