@@ -15,7 +15,7 @@ strategy pools them (``core.forward``), which averages the per-walk noise.
 
 Leave-one-subject-out on the simulated 16-subject study (docs/recommender.md): mean |p̃̂ − p̃|
 pooled over a subject's conditions is below one grid step for every setting, and 2–5× below the
-population mean's error for speed, orthosis speed and BWS.
+population mean's error for speed and orthosis speed.
 """
 
 from __future__ import annotations
