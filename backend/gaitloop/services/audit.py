@@ -12,11 +12,12 @@ from datetime import date, datetime
 from enum import Enum
 from typing import Any, Protocol
 
+from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
 from gaitloop.db.models import AuditEntry
 
-__all__ = ["SYSTEM", "Actor", "jsonable", "record"]
+__all__ = ["SYSTEM", "Actor", "Change", "jsonable", "record", "record_many"]
 
 
 class Actor(Protocol):
@@ -33,6 +34,9 @@ class Actor(Protocol):
 
 
 SYSTEM = "system"
+
+#: One state change for :func:`record_many`: (action, entity, entity_id, before, after).
+Change = tuple[str, str, "int | str | None", Any, Any]
 
 
 def jsonable(value: Any) -> Any:
@@ -92,3 +96,23 @@ def record(
     )
     session.add(entry)
     return entry
+
+
+_INSERT = insert(AuditEntry.__table__)
+
+
+def record_many(session: Session, actor: Actor | str, changes: Sequence[Change]) -> None:
+    """Write audit entries for ``changes`` by one actor with one INSERT in ``session``'s
+    transaction (no ORM objects: for hot paths that write their change with Core too).
+
+    The entries are the same as :func:`record` would add, in the given order; committed (or
+    rolled back) with the change they describe.
+    """
+    if not changes:
+        return
+    user_id, name = _actor_fields(actor)
+    session.connection().execute(_INSERT, [
+        {"user_id": user_id, "actor": name, "action": action, "entity": entity,
+         "entity_id": None if entity_id is None else str(entity_id),
+         "before": jsonable(before), "after": jsonable(after)}
+        for action, entity, entity_id, before, after in changes])

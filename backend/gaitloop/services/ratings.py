@@ -10,21 +10,23 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from datetime import datetime
 
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from gaitloop.core.phases import PHASES
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, Rating, StudySession, User
-from gaitloop.services.audit import Actor, record
+from gaitloop.services.audit import Actor, Change, record_many
 from gaitloop.services.errors import ServiceError
 
 __all__ = [
     "PHASE_CODES",
     "RatingError",
     "RatingsView",
+    "StoredRating",
     "phases_rated",
     "rate",
     "rated_by_anyone",
@@ -51,66 +53,99 @@ class RatingsView:
         return self.others is None
 
 
-def _snapshot(r: Rating) -> dict[str, object]:
+@dataclass(frozen=True)
+class StoredRating:
+    """A rating as :func:`rate` stored it (the same fields as a ``Rating`` row)."""
+
+    id: int
+    condition_id: int
+    rater_id: int
+    phase: str
+    value: int
+    version: int
+    created_at: datetime
+    updated_at: datetime
+
+
+def _snapshot(r: Rating | StoredRating) -> dict[str, object]:
     return {"condition_id": r.condition_id, "rater_id": r.rater_id, "phase": r.phase,
             "value": r.value, "version": r.version}
 
 
-def rate(db: Session, actor: Actor, condition_id: int, values: Mapping[str, int]) -> list[Rating]:
+_ratings = Rating.__table__
+# Built once: the busiest write of a data-collection day runs these as plain Core statements
+# (no ORM identity map, unit of work or flush; SQLite >= 3.35 and PostgreSQL both do RETURNING).
+_READ = (
+    select(Condition.id, StudySession.id, StudySession.status, Rating.id, Rating.phase,
+           Rating.value, Rating.version, Rating.created_at, Rating.updated_at)
+    .outerjoin(StudySession, StudySession.id == Condition.session_id)
+    .outerjoin(Rating, (Rating.condition_id == Condition.id)
+               & (Rating.rater_id == bindparam("rater_id")))
+    .where(Condition.id == bindparam("condition_id"))
+)
+_INSERT = insert(_ratings).returning(_ratings.c.id, sort_by_parameter_order=True)
+_CORRECT = (update(_ratings).where(_ratings.c.id == bindparam("rid"))
+            .values(value=bindparam("value"), version=bindparam("version"),
+                    updated_at=bindparam("updated_at")))
+
+
+def rate(db: Session, actor: Actor, condition_id: int,
+         values: Mapping[str, int]) -> list[StoredRating]:
     """Store the caller's ratings ``{phase: value}`` of a condition (all in one unit of work).
 
     Reads the condition, its session's status and the caller's existing ratings of it in one
-    query (a rating submission is the busiest write of a data-collection day).
+    query, inserts the new ratings in one statement (ids by RETURNING), updates each corrected
+    one and writes all audit entries in one more (a rating submission is the busiest write of a
+    data-collection day).
 
     Raises RatingError for an unknown condition (404), an unknown phase, a value outside 1–3,
     or a closed session (409).
     """
     if actor.user_id is None:
         raise RatingError("only people rate gait", "rater", 403)
-    rows = db.execute(
-        select(Condition.id, StudySession.id, StudySession.status, Rating)
-        .outerjoin(StudySession, StudySession.id == Condition.session_id)
-        .outerjoin(Rating, (Rating.condition_id == Condition.id)
-                   & (Rating.rater_id == actor.user_id))
-        .where(Condition.id == condition_id)
-    ).all()
+    conn = db.connection()
+    rows = conn.execute(_READ, {"condition_id": condition_id, "rater_id": actor.user_id}).all()
     if not rows:
         raise RatingError(f"condition {condition_id} not found", "condition_id", 404)
-    _, session_id, status, _ = rows[0]
+    _, session_id, status, *_ = rows[0]
     if session_id is not None and status != "open":
         raise RatingError(f"session {session_id} is {status}; ratings are closed",
                           "condition_id", 409)
-    existing = {r.phase: r for *_, r in rows if r is not None}
     for phase, value in values.items():
         if phase not in PHASE_CODES:
             raise RatingError(f"unknown phase {phase!r}; phases are {', '.join(PHASE_CODES)}",
                               "phase")
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 3:
             raise RatingError(f"{phase}: rating must be 1, 2 or 3, got {value!r}", "value")
-    out: list[Rating] = []
-    audits: list[tuple[str, Rating, dict[str, object] | None]] = []
-    for phase in PHASE_CODES:
-        if phase not in values:
-            continue
-        value = values[phase]
-        row = existing.get(phase)
-        if row is None:
-            row = Rating(condition_id=condition_id, rater_id=actor.user_id, phase=phase,
-                         value=value, version=1)
-            db.add(row)
-            audits.append(("rating.create", row, None))
-        elif row.value != value:
-            before = _snapshot(row)
-            row.value = value
-            row.version += 1
-            row.updated_at = utcnow()
-            audits.append(("rating.correct", row, before))
-        out.append(row)
-    if audits:
-        db.flush()  # one flush for every phase: new rows get their ids (audited below)
-    for action, row, before in audits:
-        record(db, actor, action, "rating", row.id, before=before, after=_snapshot(row))
-    return out
+    now = utcnow()
+    existing = {r[4]: StoredRating(r[3], condition_id, actor.user_id, r[4], r[5], r[6], r[7],
+                                   r[8]) for r in rows if r[3] is not None}
+    asked = [p for p in PHASE_CODES if p in values]
+    new = [p for p in asked if p not in existing]
+    stored: dict[str, StoredRating] = {}
+    if new:
+        ids = conn.execute(_INSERT, [
+            {"condition_id": condition_id, "rater_id": actor.user_id, "phase": p,
+             "value": values[p], "version": 1, "created_at": now, "updated_at": now}
+            for p in new]).scalars().all()
+        for p, rid in zip(new, ids, strict=True):
+            stored[p] = StoredRating(rid, condition_id, actor.user_id, p, values[p], 1, now, now)
+    audits: list[Change] = []
+    for phase in asked:
+        old = existing.get(phase)
+        if old is None:
+            audits.append(("rating.create", "rating", stored[phase].id, None,
+                           _snapshot(stored[phase])))
+        elif old.value != values[phase]:
+            row = replace(old, value=values[phase], version=old.version + 1, updated_at=now)
+            conn.execute(_CORRECT, {"rid": row.id, "value": row.value, "version": row.version,
+                                    "updated_at": now})
+            audits.append(("rating.correct", "rating", row.id, _snapshot(old), _snapshot(row)))
+            stored[phase] = row
+        else:
+            stored[phase] = old  # the same value again: no new version, no audit entry
+    record_many(db, actor, audits)
+    return [stored[p] for p in asked]
 
 
 def ratings_view(db: Session, actor: Actor, condition_id: int, see_all: bool) -> RatingsView:

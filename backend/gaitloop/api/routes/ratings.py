@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Depends
 from sqlalchemy.orm import Session
 
@@ -12,6 +14,7 @@ from gaitloop.api.routes.sessions import get_condition_or_404
 from gaitloop.api.schemas.ratings import ConditionRatingsOut, RatingOut, RatingsIn, RatingsOut
 from gaitloop.db.models import Rating
 from gaitloop.services import ratings as rating_service
+from gaitloop.services.ratings import StoredRating
 
 router = APIRouter(tags=["ratings"])
 rater = require_roles("therapist")
@@ -24,18 +27,26 @@ def _out(r: Rating, username: str) -> RatingOut:
                      updated_at=r.updated_at)
 
 
+def _row(r: StoredRating, username: str) -> dict[str, Any]:
+    return {"id": r.id, "condition_id": r.condition_id, "rater_id": r.rater_id, "rater": username,
+            "phase": r.phase, "value": r.value, "version": r.version,
+            "created_at": r.created_at, "updated_at": r.updated_at}
+
+
 @router.post("/conditions/{condition_id}/ratings", response_model=RatingsOut,
              summary="Rate phases (a repeat is a correction)")
 def post_ratings(condition_id: int, body: RatingsIn, principal: Principal = Depends(rater),
-                 db: Session = Depends(get_db, scope="function")) -> RatingsOut:
+                 db: Session = Depends(get_db, scope="function")) -> dict[str, Any]:
     """One ``{phase, value}`` or ``{ratings: {phase: value}}``; values 1–3. A second rating of a
     phase overwrites the value, increments ``version`` and is audited (before → after)."""
     try:
         rows = rating_service.rate(db, principal, condition_id, body.as_mapping())
     except rating_service.RatingError as exc:
         raise service_error(exc) from None
-    return RatingsOut(condition_id=condition_id,
-                      ratings=[_out(r, principal.username) for r in rows])
+    # a plain dict: ``response_model`` validates and serialises it once (a model instance
+    # would be built here and then validated again)
+    return {"condition_id": condition_id,
+            "ratings": [_row(r, principal.username) for r in rows]}
 
 
 @router.get("/conditions/{condition_id}/ratings", response_model=ConditionRatingsOut,
