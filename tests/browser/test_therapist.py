@@ -81,3 +81,23 @@ def test_therapist_rates_a_protocol_set(app_server, page) -> None:  # type: igno
     expect(page.get_by_text("1 of 32 sets rated")).to_be_visible()
     expect(page.get_by_text("other raters' ratings stay hidden")).to_be_visible()
     screenshot(page, "therapist-protocol")
+
+    # a set far down the list: the list scrolls so the current set stays visible in it
+    page.get_by_role("button", name=re.compile(r"^Set 30:")).click()
+    expect(sets.nth(29)).to_have_attribute("aria-current", "step")
+    page.get_by_role("button", name=re.compile(r"^Start set")).click()
+    page.get_by_role("button", name="Skip transient").click()
+    page.locator("body").click(position={"x": 5, "y": 700})
+    for key in "3edc":
+        page.keyboard.press(key)
+    page.keyboard.press("Enter")
+    expect(page.get_by_test_id("save-note")).to_contain_text("Saved set 30")
+    page.evaluate("() => { document.querySelector('ol.set-list').scrollTop = 0; }")
+    page.keyboard.press("n")  # next set: 31, far below the list's scrolled-up view
+    expect(sets.nth(30)).to_have_attribute("aria-current", "step")
+    inside = page.evaluate("""() => {
+      const list = document.querySelector('ol.set-list'), cur = list.querySelector('li[aria-current="step"]');
+      const a = list.getBoundingClientRect(), b = cur.getBoundingClientRect();
+      return b.top >= a.top - 1 && b.bottom <= a.bottom + 1;
+    }""")
+    assert inside, "the current set is scrolled out of the set list"

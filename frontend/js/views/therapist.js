@@ -171,6 +171,15 @@ async function mountSession(root, ctx, sessionId) {
       h("span.set-no", String(set.set)),
       h("button.set-btn", { type: "button", onclick: () => select(set.set), "aria-label": `Set ${set.set}: ${describeSet(set)}${set.complete ? ", rated" : ""}` }, describeSet(set)),
       h("span", { class: set.complete ? "done" : "muted", "aria-hidden": "true" }, set.complete ? "✓" : set.phases_rated.length ? "…" : ""))));
+    keepCurrentInView();
+  }
+
+  // The list scrolls on its own (32 sets); keep the current set visible in it without moving the page.
+  function keepCurrentInView() {
+    const cur = listEl.querySelector('li[aria-current="step"]');
+    if (!cur) return;
+    const box = listEl.getBoundingClientRect(), item = cur.getBoundingClientRect();
+    if (item.top < box.top || item.bottom > box.bottom) listEl.scrollTop += item.top - box.top - (box.height - item.height) / 2;
   }
 
   async function renderSet() {
