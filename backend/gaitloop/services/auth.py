@@ -16,7 +16,7 @@ import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import bindparam, delete, func, select
 from sqlalchemy.orm import Session
 
 from gaitloop.db.base import utcnow
@@ -166,13 +166,17 @@ def login(
     return LoginResult(user=user, session_token=token, csrf_token=csrf, expires_at=expires)
 
 
+# Built once: this runs on every cookie-authenticated request.
+_SESSION_USER = (
+    select(AuthSession, User)
+    .join(User, User.id == AuthSession.user_id)
+    .where(AuthSession.token_hash == bindparam("token_hash"))
+)
+
+
 def session_user(db: Session, token: str) -> tuple[AuthSession, User] | None:
     """The open session and its active user for a raw session token, or None."""
-    row = db.execute(
-        select(AuthSession, User)
-        .join(User, User.id == AuthSession.user_id)
-        .where(AuthSession.token_hash == hash_token(token))
-    ).first()
+    row = db.execute(_SESSION_USER, {"token_hash": hash_token(token)}).first()
     if row is None:
         return None
     auth, user = row[0], row[1]
