@@ -18,7 +18,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from gaitloop.core.phases import PHASES, Phase
 
 from .physiology import (
     C_GRID,

@@ -3,7 +3,6 @@ Tables III–V as a job, replay of another model version, exports and the HTML r
 
 from __future__ import annotations
 
-from datetime import UTC, datetime
 from typing import Any
 
 from fastapi import APIRouter, Depends, Query, Request
