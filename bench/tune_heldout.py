@@ -83,8 +83,8 @@ def closed_loop(task: tuple[str, str, dict[str, float] | None, int, int]) -> tup
     from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender
     from gaitloop.sim.protocols import SCENARIOS
     from gaitloop.sim.subjects import sample_subjects
-    from gaitloop.sim.therapist import VirtualTherapist, sample_raters
-    from gaitloop.sim.trials import run_trial, summarise
+    from gaitloop.sim.therapist import sample_raters
+    from gaitloop.sim.trials import seeded_trial, summarise
 
     data, name, hyper_kw, n_subjects, seed = task
     ds = load(Path(data))
@@ -96,14 +96,8 @@ def closed_loop(task: tuple[str, str, dict[str, float] | None, int, int]) -> tup
         make = lambda: PaperRecommender(model)
     subjects = sample_subjects(n_subjects, np.random.default_rng(np.random.SeedSequence([seed, 4242])), prefix="T")
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 17])))
-    trials = []
-    for j, s in enumerate(subjects):
-        for sc in SCENARIOS:
-            k = 1000 * j + sc.number
-            therapist = VirtualTherapist(profiles[(j + sc.number) % 2],
-                                         np.random.default_rng(np.random.SeedSequence([seed, k, 1])))
-            walk = np.random.default_rng(np.random.SeedSequence([seed, k, 2]))
-            trials.append(run_trial(s, sc, make(), therapist, seed=k, cap=20, walk_rng=walk))
+    trials = [seeded_trial(s, j, sc, lambda *_: make(), profiles, seed)
+              for j, s in enumerate(subjects) for sc in SCENARIOS]
     m = summarise(trials)
     return name, {k: m[k] for k in ("trials", "apt", "improved", "not_degraded", "reached", "ground_truth")}
 

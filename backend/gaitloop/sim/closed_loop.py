@@ -10,8 +10,8 @@ import numpy as np
 from .baselines import HeuristicRecommender, OracleRecommender
 from .protocols import SCENARIOS
 from .subjects import sample_subjects
-from .therapist import VirtualTherapist, sample_raters
-from .trials import TrialResult, calibration, oracle_target, run_trial, summarise
+from .therapist import sample_raters
+from .trials import TrialResult, calibration, oracle_target, seeded_trial, summarise
 
 __all__ = ["run_study_trials", "table7"]
 
@@ -92,14 +92,8 @@ def run_study_trials(
     chosen = [sc for sc in SCENARIOS if sc.number in set(scenarios)]
     for j, s in enumerate(subjects):
         for sc in chosen:
-            k = 1000 * j + sc.number
             for name, make in factories.items():
-                t_rng = np.random.default_rng(np.random.SeedSequence([seed, k, 1]))
-                therapist = VirtualTherapist(profiles[(j + sc.number) % 2], t_rng)
-                walk_rng = np.random.default_rng(np.random.SeedSequence([seed, k, 2]))
-                results[name].append(
-                    run_trial(s, sc, make(s, k), therapist, seed=k, cap=cap, walk_rng=walk_rng)
-                )
+                results[name].append(seeded_trial(s, j, sc, make, profiles, seed, cap=cap))
         if progress is not None:
             progress(j + 1, n_subjects)
     main = summarise(results[recommender])

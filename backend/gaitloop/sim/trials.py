@@ -34,7 +34,8 @@ from .therapist import VirtualTherapist, is_physiological, view_walk
 # about D ≈ 1, i.e. before any single fault is obvious).
 OBSERVATION_THRESHOLD = 0.8
 
-__all__ = ["TrialResult", "TrialStep", "calibration", "make_context", "run_trial", "summarise"]
+__all__ = ["TrialResult", "TrialStep", "calibration", "make_context", "run_trial", "seeded_trial",
+           "summarise"]
 
 
 @dataclass
@@ -205,3 +206,21 @@ def oracle_target(subject: Subject) -> np.ndarray:
 
 
 assert len(SETTING_KEYS) == 7
+
+
+def seeded_trial(subject: Subject, j: int, scenario: Scenario, make, profiles, seed: int, *,
+                 cap: int = 20, therapist_tag: int = 1, walk_tag: int = 2,
+                 seed_offset: int = 0) -> TrialResult:
+    """One closed-loop trial of subject number ``j`` in ``scenario``, seeded from (seed, j,
+    scenario) alone, so every strategy run through here sees the same therapist and walks.
+
+    ``make(subject, k)`` builds the recommender (k = 1000 j + scenario number); the therapist
+    profile alternates between the two ``profiles``; the tags keep a caller's streams (e.g.
+    tuning) disjoint from the test run's.
+    """
+    k = 1000 * j + scenario.number
+    therapist = VirtualTherapist(profiles[(j + scenario.number) % 2],
+                                 np.random.default_rng(np.random.SeedSequence([seed, k, therapist_tag])))
+    walk_rng = np.random.default_rng(np.random.SeedSequence([seed, k, walk_tag]))
+    return run_trial(subject, scenario, make(subject, k), therapist, seed=k + seed_offset, cap=cap,
+                     walk_rng=walk_rng)

@@ -24,8 +24,8 @@ import numpy as np
 
 from .protocols import SCENARIOS
 from .subjects import Subject, sample_subjects
-from .therapist import VirtualTherapist, sample_raters
-from .trials import run_trial, summarise
+from .therapist import sample_raters
+from .trials import TrialResult, seeded_trial, summarise
 
 __all__ = ["DEFAULT_GRID", "HISTORY_GRID", "training_subjects", "tune_forward", "tune_forward_held_out"]
 
@@ -50,6 +50,12 @@ DEFAULT_GRID: tuple[Mapping[str, Any], ...] = (
     {"margin": 0.1, "min_gain": 0.3, "cap": 0.25, "unsure_fallback": "mean_reversion"},
     {"margin": -0.3, "min_gain": 0.05, "cap": 0.25, "unsure_fallback": "mean_reversion"},
 )
+
+
+def _tuning_trial(subject: Subject, j: int, scenario, rec, profiles, seed: int, cap: int) -> TrialResult:
+    """A tuning trial: therapist and walk streams disjoint from the test run's."""
+    return seeded_trial(subject, j, scenario, lambda *_: rec, profiles, seed, cap=cap,
+                        therapist_tag=51, walk_tag=52, seed_offset=777_000)
 
 
 def training_subjects(seed: int, subjects_table: Sequence[Mapping[str, Any]]) -> list[Subject]:
@@ -91,11 +97,7 @@ def tune_forward(
         trials = []
         for j, s in enumerate(subjects):
             for sc in chosen:
-                k = 1000 * j + sc.number
-                th = VirtualTherapist(profiles[(j + sc.number) % 2],
-                                      np.random.default_rng(np.random.SeedSequence([seed, k, 51])))
-                trials.append(run_trial(s, sc, rec, th, seed=k + 777_000, cap=cap,
-                                        walk_rng=np.random.default_rng(np.random.SeedSequence([seed, k, 52]))))
+                trials.append(_tuning_trial(s, j, sc, rec, profiles, seed, cap))
         m = summarise(trials)
         rows.append({"config": cfg.to_dict(), "reached": m["reached"], "apt": m["apt"],
                      "improved": m["improved"], "not_degraded": m["not_degraded"],
@@ -149,12 +151,7 @@ def tune_forward_held_out(
             rec = ForwardRecommender(inner, cfg, ensemble=cfg.unsure_fallback != "none")
             for j, s in enumerate(fold, start=f0):
                 for sc in SCENARIOS:
-                    k = 1000 * j + sc.number
-                    th = VirtualTherapist(profiles[(j + sc.number) % 2],
-                                          np.random.default_rng(np.random.SeedSequence([seed, k, 51])))
-                    trials[i].append(run_trial(
-                        s, sc, rec, th, seed=k + 777_000, cap=cap,
-                        walk_rng=np.random.default_rng(np.random.SeedSequence([seed, k, 52]))))
+                    trials[i].append(_tuning_trial(s, j, sc, rec, profiles, seed, cap))
     rows = []
     for g, tr in zip(grid, trials, strict=True):
         m = summarise(tr)
