@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from gaitloop.core.control import (
     MeanReversionRecommender,
@@ -146,7 +146,11 @@ def recommend_for_trial(
     session: Session, trial: Trial, step: TrialStep, features: np.ndarray
 ) -> dict[str, Any]:
     """The trial strategy's recommendation for raw mean-of-legs features (4, 12)."""
-    row = session.get(ModelVersion, trial.model_id)
+    # the row without its (large) parameters and metrics: load_model parses them once per
+    # process, so they are read from the database only on its first use
+    row = session.scalar(select(ModelVersion)
+                         .options(defer(ModelVersion.parameters), defer(ModelVersion.metrics))
+                         .where(ModelVersion.id == trial.model_id))
     subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
     ratings, history = (trial_history(session, trial, step) if trial.strategy in HISTORY_STRATEGIES
                         else (None, ()))

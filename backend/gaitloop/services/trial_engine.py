@@ -23,15 +23,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
-from sqlalchemy.orm import Session, defer, sessionmaker
+from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core.features import extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import Recording, RecordingError, plot_payload
 from gaitloop.db.base import utcnow
 from gaitloop.db.engine import read_only
-from gaitloop.db.models import Condition, ModelVersion, StudySession, Subject, Trial, TrialStep
+from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialStep
 from gaitloop.db.models import Recording as RecordingRow
 from gaitloop.services import events
 from gaitloop.services.feature_store import features_to_json
@@ -257,11 +256,6 @@ class TrialEngine:
             if step is None:
                 return
             settings = dict(trial.current_settings)
-            # the model row without its (large) parameters: the recommender caches the parsed
-            # model per process and loads them only the first time
-            session.scalar(select(ModelVersion).options(
-                defer(ModelVersion.parameters), defer(ModelVersion.metrics))
-                .where(ModelVersion.id == trial.model_id))
             from gaitloop.services.recommenders import recommend_for_trial
 
             recommendation = recommend_for_trial(session, trial, step, fs.mean_legs())
