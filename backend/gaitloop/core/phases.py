@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from enum import Enum
 
-__all__ = ["PHASES", "PHASE_LABELS", "PHASE_WINDOWS", "RATING_MEANINGS", "Phase"]
+__all__ = ["PHASES", "PHASE_CODES", "PHASE_LABELS", "PHASE_WINDOWS", "RATING_MEANINGS", "Phase"]
 
 
 class Phase(str, Enum):
@@ -18,6 +18,8 @@ class Phase(str, Enum):
 
 # Stacking order of the 48-vector x = [x_HS, x_MS, x_TO, x_MSW] (paper §IV-C).
 PHASES: tuple[Phase, ...] = (Phase.HS, Phase.MS, Phase.TO, Phase.MSW)
+#: Their string codes in the same order, as stored in the database and exports.
+PHASE_CODES: tuple[str, ...] = tuple(p.value for p in PHASES)
 
 # Windows in % of one gait-index period, [start, end) (paper Fig. 5).
 PHASE_WINDOWS: dict[Phase, tuple[float, float]] = {

@@ -11,14 +11,13 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop.core.dataset import Dataset
-from gaitloop.core.phases import PHASES
+from gaitloop.core.phases import PHASE_CODES
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.db.models import Condition, Rating, Recording, StudySession, Subject, User
 from gaitloop.services.feature_store import mean_matrix
 
 __all__ = ["TrainingDataError", "load_training_data"]
 
-PHASE_CODES = tuple(p.value for p in PHASES)
 
 
 class TrainingDataError(ValueError):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from gaitloop.core.features import FEATURE_NAMES
-from gaitloop.core.phases import PHASES
+from gaitloop.core.phases import PHASE_CODES
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.services import tidy
 
@@ -24,7 +24,6 @@ __all__ = ["FIXED_KEYS", "FORMAT", "PHASE_CODES", "RESPONSES", "SETTING_UNITS", 
            "TABLE_ORDER", "F", "columns"]
 
 FORMAT = "gaitloop-export/1"
-PHASE_CODES = [p.value for p in PHASES]
 FIXED_KEYS = list(tidy.FIXED_KEYS)
 SETTING_UNITS = dict(tidy._SETTING_UNITS)
 RESPONSES = ["agree", "disagree", "unsure"]
@@ -156,7 +155,7 @@ TABLES: dict[str, dict[str, Any]] = {
             F("condition", "integer", "condition number", required=True),
             F("leg", "string", "leg", enum=["left", "right"], required=True),
             F("phase", "string", "gait phase (HS heel strike, MS mid-stance, TO toe off, MSW "
-                                 "mid-swing)", enum=PHASE_CODES, required=True),
+                                 "mid-swing)", enum=list(PHASE_CODES), required=True),
             *[F(n, "number", f"feature {n} (paper Table II)", _FEATURE_UNIT[n])
               for n in FEATURE_NAMES],
         ],
@@ -170,7 +169,7 @@ TABLES: dict[str, dict[str, Any]] = {
         "fields": [
             F("condition", "integer", "condition number", required=True),
             F("rater", "string", "person code of the rater", required=True),
-            F("phase", "string", "gait phase", enum=PHASE_CODES, required=True),
+            F("phase", "string", "gait phase", enum=list(PHASE_CODES), required=True),
             F("rating", "integer", "rating 1–3", "1 (1–3)", enum=None, required=True),
             F("version", "integer", "1 + number of corrections"),
         ],

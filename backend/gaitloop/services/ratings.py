@@ -16,7 +16,7 @@ from datetime import datetime
 from sqlalchemy import bindparam, func, insert, select, update
 from sqlalchemy.orm import Session
 
-from gaitloop.core.phases import PHASES
+from gaitloop.core.phases import PHASE_CODES
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, Rating, StudySession, User
 from gaitloop.services.audit import Actor, Change, record_many
@@ -33,7 +33,6 @@ __all__ = [
     "ratings_view",
 ]
 
-PHASE_CODES: tuple[str, ...] = tuple(p.value for p in PHASES)
 
 
 class RatingError(ServiceError):

@@ -31,7 +31,7 @@ from sqlalchemy import Select, select
 from sqlalchemy.orm import Session
 
 from gaitloop.core import agreement as ag
-from gaitloop.core.phases import PHASES
+from gaitloop.core.phases import PHASE_CODES
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.core.trials import RESPONSES, StepRecord, TrialRecord, table7, table7_by_strategy
 from gaitloop.db.models import (
@@ -58,7 +58,6 @@ __all__ = [
     "trial_rows",
 ]
 
-PHASE_CODES = tuple(p.value for p in PHASES)
 
 
 @dataclass(frozen=True)
