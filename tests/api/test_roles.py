@@ -7,6 +7,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from tests.api.conftest import API, IPG, new_session, new_subject
+from tests.api.test_study import DeferredRunner
 
 ROLES = ("therapist", "clinician", "researcher", "admin", "device")
 T, C, R, A, D = ROLES
@@ -35,11 +36,16 @@ MATRIX: list[tuple[str, str, dict | None, set[str]]] = [
     ("GET", "/conditions/{condition}/recording", None, {T, C, R}),
     ("POST", "/conditions/{condition}/recording", None, {T, C, D}),
     ("GET", "/auth/me", None, {T, C, R, A, D}),
+    ("GET", "/study/export", None, {R, A}),
+    ("POST", "/study/exports", {"format": "json", "signals": False}, {R, A}),
+    ("GET", "/study/exports", None, {R, A}),
+    ("GET", "/study/exports/{export}", None, {R, A}),
+    ("GET", "/study/exports/{export}/download", None, {R, A}),
 ]
 
 
 @pytest.fixture
-def world(client_as, make_user, api_app):  # type: ignore[no-untyped-def]
+def world(client_as, make_user, api_app, db_session_factory):  # type: ignore[no-untyped-def]
     """One client per role (device: a bearer token) and ids of existing resources."""
     clients = {role: client_as(role) for role in (T, C, R, A)}
     token = clients[A].post(f"{API}/service-tokens", json={"name": "matrix-rig"}).json()["token"]
@@ -50,8 +56,12 @@ def world(client_as, make_user, api_app):  # type: ignore[no-untyped-def]
     condition = clients[C].post(f"{API}/sessions/{session['id']}/conditions",
                                 json={"settings": IPG}).json()
     _, user_id = make_user("therapist")
+    api_app.state.job_runner = DeferredRunner(db_session_factory)
+    export = clients[R].post(f"{API}/study/exports", json={"format": "json", "signals": False})
+    api_app.state.job_runner.run()  # a stored export to download
     ids = {"subject": subject["id"], "session": session["id"], "user": user_id,
-           "protocol_session": protocol_session["id"], "condition": condition["id"]}
+           "protocol_session": protocol_session["id"], "condition": condition["id"],
+           "export": export.json()["export_id"]}
     return clients, ids
 
 

@@ -11,7 +11,7 @@ import gaitloop.db.models  # noqa: F401
 EXPECTED_TABLES = {
     "users", "auth_sessions", "service_tokens", "subjects", "sessions", "conditions",
     "recordings", "ratings", "models", "jobs", "trials", "trial_steps", "events", "audit",
-    "login_attempts",
+    "login_attempts", "study_exports", "study_export_chunks",
 }
 
 

@@ -12,10 +12,11 @@ from __future__ import annotations
 import io
 import json
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from typing import Any
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop import __version__
@@ -26,7 +27,10 @@ from gaitloop.services.export_schema import FORMAT, TABLE_ORDER, TABLES
 from gaitloop.services.export_signals import signal_csv, signal_path
 from gaitloop.services.export_tables import ExportTables
 
-__all__ = ["datapackage", "to_json", "to_zip_bytes", "write_zip"]
+__all__ = ["datapackage", "signal_recordings", "to_json", "to_zip_bytes", "write_zip"]
+
+#: ``progress(done, total)``: signal files written so far out of those the zip will hold
+SignalProgress = Callable[[int, int], None]
 
 
 def datapackage(tables: ExportTables, signals: Sequence[str] = ()) -> dict[str, Any]:
@@ -74,20 +78,37 @@ def to_zip_bytes(db: Session, tables: ExportTables, signals: bool = False) -> by
     return buf.getvalue()
 
 
-def write_zip(db: Session, tables: ExportTables, target: Any, signals: bool = False) -> None:
+def signal_recordings(db: Session, tables: ExportTables) -> list[tuple[int, int, int]]:
+    """(export condition number, recording id, samples) of every recording that holds samples,
+    in condition order — the signal files a zip with signals contains."""
+    ids = list(tables.recordings.values())
+    sizes = dict(db.execute(select(Recording.id, Recording.n_samples).where(
+        Recording.id.in_(ids), Recording.n_samples > 0)).all()) if ids else {}
+    return [(c, r, sizes[r]) for c, r in sorted(tables.recordings.items()) if r in sizes]
+
+
+def write_zip(db: Session, tables: ExportTables, target: Any, signals: bool = False,
+              progress: SignalProgress | None = None) -> list[str]:
     """Write the data package zip to a path or binary file object (with ``signals``: a signal
-    file per condition whose recording holds samples, read from ``db``)."""
+    file per condition whose recording holds samples, read from ``db`` one at a time, each
+    recording's data released once written; ``progress`` is called after each). Returns the
+    signal files' member names."""
     sig_names: list[str] = []
     with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         if signals:
-            for cond, rec_id in sorted(tables.recordings.items()):
+            todo = signal_recordings(db, tables)
+            for done, (cond, rec_id, _) in enumerate(todo, start=1):
                 row = db.get(Recording, rec_id)
-                if row is None or row.n_samples == 0:
+                if row is None:  # deleted since the tables were read
                     continue
                 name = signal_path(cond)
                 zf.writestr(name, signal_csv(row), compresslevel=1)  # fast; text compresses well
+                db.expire(row, ["data"])  # keep one recording's samples in memory, not all
                 sig_names.append(name)
+                if progress is not None:
+                    progress(done, len(todo))
         for name in TABLE_ORDER:
             zf.writestr(f"{name}.csv", csv_text(name, tables.rows[name]))
         zf.writestr("datapackage.json", json.dumps(datapackage(tables, sig_names), indent=2,
                                                    ensure_ascii=False))
+    return sig_names

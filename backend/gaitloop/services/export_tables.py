@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from gaitloop.core.features import FEATURE_NAMES
 from gaitloop.core.settings import SETTING_KEYS
@@ -109,8 +109,10 @@ def collect(db: Session, flt: StudyFilter | None = None) -> ExportTables:
     conds = list(db.scalars(select(Condition).where(Condition.session_id.in_(list(sess_no)))
                             .order_by(Condition.id))) if sess_no else []
     cond_no = {c.id: n + 1 for n, c in enumerate(conds)}
-    recs = {r.condition_id: r for r in db.scalars(select(Recording).where(
-        Recording.condition_id.in_(list(cond_no))))} if cond_no else {}
+    # the samples are read per signal file (export_package.write_zip), not here
+    recs = {r.condition_id: r for r in db.scalars(select(Recording).options(
+        defer(Recording.data)).where(Recording.condition_id.in_(list(cond_no))))} \
+        if cond_no else {}
     sess_subject = {v.id: subj.code for v, subj in visits}
     R["conditions"], R["features"], R["ratings"] = [], [], []
     for c in conds:

@@ -20,13 +20,20 @@ The export is split by concept; this module is its public face and re-exports ev
 * :mod:`.export_tables` — the table builders (:func:`collect` → :class:`ExportTables`);
 * :mod:`.export_csv` — the CSV form of a table, both ways;
 * :mod:`.export_signals` — the per-condition signal files, both ways;
-* :mod:`.export_package` — the zip with its ``datapackage.json``, and the JSON form.
+* :mod:`.export_package` — the zip with its ``datapackage.json``, and the JSON form;
+* :mod:`.export_jobs` and :mod:`.export_store` — the export as a job, stored for download.
 """
 
 from __future__ import annotations
 
 from gaitloop.services.export_csv import csv_text, read_csv_table
-from gaitloop.services.export_package import datapackage, to_json, to_zip_bytes, write_zip
+from gaitloop.services.export_package import (
+    datapackage,
+    signal_recordings,
+    to_json,
+    to_zip_bytes,
+    write_zip,
+)
 from gaitloop.services.export_schema import (
     FIXED_KEYS,
     FORMAT,
@@ -58,6 +65,7 @@ __all__ = [
     "map_raters",
     "read_csv_table",
     "signal_csv",
+    "signal_recordings",
     "to_json",
     "to_zip_bytes",
     "write_zip",

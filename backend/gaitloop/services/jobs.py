@@ -43,6 +43,7 @@ JOB_KINDS: dict[str, str] = {
     # kind → "module:function"; imported lazily inside the worker
     "train_model": "gaitloop.services.training:run_training_job",
     "evaluate": "gaitloop.services.evaluation_jobs:run_evaluation_job",
+    "study_export": "gaitloop.services.export_jobs:run_export_job",
 }
 
 

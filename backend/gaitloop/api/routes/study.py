@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db, write_session
 from gaitloop.api.errors import APIError
+from gaitloop.api.routes.exports import router as exports_router
 from gaitloop.api.schemas.learning import JobOut
 from gaitloop.api.schemas.study import EvaluateIn, ReplayIn
 from gaitloop.services import audit, jobs
@@ -98,11 +99,19 @@ def replay(body: ReplayIn, db: Session = Depends(get_db, scope="function"),
         raise APIError(exc.status, exc.code, exc.message, "model_id") from None
 
 
+#: most samples (time points, all signal files together) ``GET /study/export?signals=true``
+#: builds inside the request: ≈ 50 min of walking at 100 Hz, ~3 s and ~25 MB (docs/performance.md
+#: "Exports"); more is 413 — ``POST /study/exports`` runs it as a job
+GET_SIGNALS_LIMIT = 300_000
+
+
 @router.get("/export", summary="Export: Frictionless Data Package (zip) or JSON",
             response_class=Response)
 def export(request: Request, flt: study_service.StudyFilter = Depends(study_filter),
            format: str = Query("zip", pattern="^(zip|json)$"),
-           signals: bool = Query(False, description="include per-condition signal files (zip)"),
+           signals: bool = Query(False, description="include per-condition signal files (zip; at "
+                                 f"most {GET_SIGNALS_LIMIT} samples in all, else 413: use POST "
+                                 "/study/exports)"),
            db: Session = Depends(get_db, scope="function"),
            who: Principal = Depends(_read)) -> Response:
     """Built in the request's read transaction; the audit entry is committed in a short write
@@ -115,6 +124,13 @@ def export(request: Request, flt: study_service.StudyFilter = Depends(study_filt
         data = exports.to_json(tables)
         media, name = "application/json", "gaitloop-study.json"
     else:
+        todo = exports.signal_recordings(db, tables) if signals else []
+        if (n := sum(size for _, _, size in todo)) > GET_SIGNALS_LIMIT:
+            raise APIError(413, "too_large",
+                           f"{len(todo)} signal files of {n} samples are more than "
+                           f"{GET_SIGNALS_LIMIT} samples for a download in one request: start an "
+                           "export job with POST /api/v1/study/exports (the study view's "
+                           "'with signal files' button does)", "signals")
         data = exports.to_zip_bytes(db, tables, signals=signals)
         media, name = "application/zip", "gaitloop-study.zip"
     with write_session(request) as w:
@@ -137,3 +153,7 @@ def report(flt: study_service.StudyFilter = Depends(study_filter),
     headers = {"Content-Disposition": 'attachment; filename="gaitloop-report.html"'} \
         if download else {}
     return HTMLResponse(html, headers=headers)
+
+
+# POST/GET /study/exports…: the export as a job (api/routes/exports.py)
+router.include_router(exports_router)

@@ -2,6 +2,7 @@
 
 from gaitloop.db.models.accounts import AuthSession, ServiceToken, User
 from gaitloop.db.models.audit import AuditEntry
+from gaitloop.db.models.exports import StudyExport, StudyExportChunk
 from gaitloop.db.models.learning import Job, ModelVersion
 from gaitloop.db.models.security import LoginAttempt
 from gaitloop.db.models.study import Condition, Rating, Recording, StudySession, Subject
@@ -21,6 +22,8 @@ __all__ = [
     "Rating",
     "Recording",
     "ServiceToken",
+    "StudyExport",
+    "StudyExportChunk",
     "StudySession",
     "Subject",
     "Trial",
