@@ -1,11 +1,16 @@
 // Researcher — study tables from the server (GET /study/table7, /study/agreement,
 // /study/interrater): Table VII per subject and overall for all trials and per strategy, the
 // ✓/✗/? answers per therapist and per setting, inter-rater agreement per phase; filters; replay
-// of another model version; downloads (data package zip, JSON, printable HTML report).
+// of another model version; downloads (data package zip, JSON, printable HTML report) and the
+// data package with signal files as an export job (POST /study/exports: progress bar over the
+// job's SSE, then a download link; recent exports listed).
 
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
-import { busy } from "../ui.js";
+import { fmtTime } from "../meta.js";
+import { LiveStream, CONNECTION } from "../events.js";
+import { busy, connectionBanner, toast } from "../ui.js";
+import { jobProgress } from "../components/job-progress.js";
 
 const pct = (v) => (v === null || v === undefined ? "–" : `${Math.round(v)} %`);
 const num = (v, d = 1) => (v === null || v === undefined ? "–" : Number(v).toFixed(d));
@@ -53,7 +58,12 @@ export async function mount(root) {
   const irBox = h("div", { "data-testid": "study-interrater" });
   const replayBox = h("div", { "data-testid": "study-replay" });
   const zip = h("a.button", { "data-testid": "download-zip", download: "gaitloop-study.zip" }, "Data package (zip)");
-  const zipSignals = h("a.button", { "data-testid": "download-zip-signals", download: "gaitloop-study-signals.zip" }, "…with signal files");
+  const zipSignals = h("button", { type: "button", "data-testid": "download-zip-signals", onclick: () => busy(zipSignals, startExport, "Export not started") }, "…with signal files");
+  const exportProgress = jobProgress();
+  const exportError = h("p.form-error", { role: "alert", "data-testid": "export-error" });
+  const exportReady = h("div", { "data-testid": "export-ready" });
+  const exportList = h("div", { "data-testid": "export-list" });
+  let stream = null;
   const json = h("a.button", { "data-testid": "download-json", download: "gaitloop-study.json" }, "JSON");
   const report = h("a.button", { "data-testid": "download-report", target: "_blank", rel: "noopener" }, "Report (HTML, printable)");
   const apply = h("button.primary", { type: "submit" }, "Apply filter");
@@ -71,10 +81,79 @@ export async function mount(root) {
     h("h3", "Inter-rater agreement (ratings per phase)"), irBox,
     h("h3", "Downloads"),
     h("div.row", zip, zipSignals, json, report),
-    h("p.small.muted", "A Frictionless Data Package: tidy CSV tables with a schema (types, units, descriptions, code lists) for each; pseudonymous codes only. Command line: gaitloop export --out study.zip."),
+    h("p.small.muted", "A Frictionless Data Package: tidy CSV tables with a schema (types, units, descriptions, code lists) for each; pseudonymous codes only. With signal files the package is prepared on the server (a minute or more for a large study): follow the progress here, then download it; it is kept for 7 days. Command line: gaitloop export --signals --out study.zip."),
+    exportProgress.el, exportError, exportReady, exportList,
     h("h3", "Replay another model version"),
     h("p.small.muted", "What the chosen version would have recommended at each logged step, how often that is the recommendation made then, split by the therapists' answers to it."),
     h("div.row", field("Model", modelSel), replayBtn), replayBox));
+
+  /** The filter form as a request body (empty values left out). */
+  function filterBody() {
+    const body = {};
+    if (kind.value) body.kind = kind.value;
+    if (from.value) body.date_from = from.value;
+    if (to.value) body.date_to = to.value;
+    const subjects = subject.value.split(",").map((x) => x.trim()).filter(Boolean);
+    if (subjects.length) body.subject = subjects;
+    return body;
+  }
+
+  const mib = (n) => `${(n / 2 ** 20).toFixed(1)} MiB`;
+
+  function exportLink(e, testid) {
+    return h("a.button", { href: e.download, download: e.filename, "data-testid": testid }, `Download ${e.filename}`);
+  }
+
+  function exportFacts(e) {
+    return `${mib(e.size_bytes)} · ${e.n_signals ?? 0} signal files · SHA-256 ${e.sha256.slice(0, 12)}… · kept until ${fmtTime(e.expires_at)}`;
+  }
+
+  async function startExport() {
+    exportError.textContent = "";
+    clear(exportReady);
+    let job;
+    try {
+      job = await api.post("/study/exports", { format: "zip", signals: true, ...filterBody() });
+    } catch (err) {
+      exportError.textContent = `The export could not be started: ${describe(err)}`;
+      return;
+    }
+    followExport(job);
+  }
+
+  function followExport(job) {
+    stream?.close();
+    exportProgress.update(job);
+    stream = new LiveStream(`/jobs/${job.id}/events`, ["state", "job_progress"], async (kind, d) => {
+      exportProgress.update(d);
+      if (d.status !== "succeeded" && d.status !== "failed") return;
+      stream.close();
+      connectionBanner("export", false);
+      if (d.status === "failed") {
+        exportError.textContent = `The export failed and nothing was stored. The server said: ${d.error || "no reason given"}. Try again; if it fails again, tell the study's administrator.`;
+        return;
+      }
+      try {
+        const e = await api.get(`/study/exports/${job.export_id}`);
+        clear(exportReady, h("p.row", exportLink(e, "download-export"), h("span.small.muted", exportFacts(e))));
+        toast("The data package with signal files is ready", "ok");
+        loadExports();
+      } catch (err) {
+        exportError.textContent = `The export finished but could not be looked up: ${describe(err)}`;
+      }
+    }, (status) => connectionBanner("export", status === CONNECTION.lost, "Connection lost — reconnecting to the export job…"));
+  }
+
+  async function loadExports() {
+    let list;
+    try {
+      list = (await api.get("/study/exports?limit=5")).filter((e) => e.status === "ready");
+    } catch {
+      return; // the list is a convenience; the buttons above still work
+    }
+    clear(exportList, list.length ? [h("h4", "Recent exports with signal files"),
+      h("ul.stack", list.map((e) => h("li", exportLink(e, `export-${e.id}`), " ", h("span.small.muted", `requested ${fmtTime(e.created_at)} by ${e.created_by ?? "?"} · ${exportFacts(e)}`))))] : []);
+  }
 
   function query() {
     return filterQuery({ date_from: from.value, date_to: to.value, kind: kind.value, subject: subject.value });
@@ -83,7 +162,6 @@ export async function mount(root) {
   function links(q) {
     const sep = q ? `?${q}&` : "?";
     zip.href = `/api/v1/study/export${q ? `?${q}` : ""}`;
-    zipSignals.href = `/api/v1/study/export${sep}signals=true`;
     json.href = `/api/v1/study/export${sep}format=json`;
     report.href = `/api/v1/study/report${q ? `?${q}` : ""}`;
   }
@@ -137,12 +215,7 @@ export async function mount(root) {
   async function replay() {
     if (!modelSel.value) return;
     clear(replayBox, stateBlock("loading", "Replaying…"));
-    const body = { model_id: Number(modelSel.value), include_steps: false };
-    if (kind.value) body.kind = kind.value;
-    if (from.value) body.date_from = from.value;
-    if (to.value) body.date_to = to.value;
-    const subjects = subject.value.split(",").map((x) => x.trim()).filter(Boolean);
-    if (subjects.length) body.subject = subjects;
+    const body = { model_id: Number(modelSel.value), include_steps: false, ...filterBody() };
     try {
       const r = await api.post("/study/replay", body);
       if (!r.n_steps) {
@@ -166,5 +239,9 @@ export async function mount(root) {
     replayBtn.disabled = true;
   }
   await load();
-  return null;
+  loadExports();
+  return () => {
+    stream?.close();
+    connectionBanner("export", false);
+  };
 }
