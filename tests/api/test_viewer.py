@@ -160,12 +160,13 @@ def _camera_message() -> bytes:
 class _Socket:
     """A websocket client speaking viser's protocol; collects the messages it receives."""
 
-    def __init__(self, port: int, path: str) -> None:
+    def __init__(self, port: int, path: str, cookie: str | None = None) -> None:
         import viser
         from websockets.sync.client import connect
 
         self.ws = connect(f"ws://127.0.0.1:{port}{path}",
-                          subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+                          subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+                          additional_headers={"Cookie": cookie} if cookie else None)
         self.ws.send(_camera_message())
         self.messages: list[dict] = []
 
@@ -293,3 +294,81 @@ def test_the_app_starts_and_stops_the_viewer(api_app) -> None:  # type: ignore[n
     api_app.state.settings = disabled
     with TestClient(api_app):
         assert api_app.state.viewer is None
+
+
+# --- who may watch ---------------------------------------------------------------------------
+
+
+def _texts(messages: list[dict]) -> str:
+    """The markdown the client was sent (GUI markdown elements and their updates)."""
+    parts = []
+    for m in messages:
+        for key in ("props", "updates"):
+            if isinstance(m.get(key), dict) and "_markdown" in m[key]:
+                parts.append(str(m[key]["_markdown"]))
+    return " ".join(parts)
+
+
+def _wait(pred: Callable[[], bool], timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not pred() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return pred()
+
+
+def test_a_client_without_a_sign_in_sees_no_trial() -> None:
+    from gaitloop.viz.access import LOCKED_TEXT
+
+    bus = events.InProcessBus()
+    feed = DemoFeed(trial_id=7, device="external", height_m=1.8)
+    feed.required_token = "tok-ok"
+    v = TrialViewer(feed, host="127.0.0.1", port=free_port(), bus=bus, frame_hz=50,
+                    auth_recheck_s=0.3)
+    assert v.start()
+    socks: list[_Socket] = []
+    try:
+        anon_sock = _Socket(v.port, "/trial/7")
+        wrong = _Socket(v.port, "/trial/7", cookie="gaitloop_session=tok-bad; other=1")
+        admitted = _Socket(v.port, "/trial/7", cookie="theme=dark; gaitloop_session=tok-ok")
+        socks = [anon_sock, wrong, admitted]
+        admitted.collect(lambda m: EXPECTED <= {x.get("name") for x in m})
+        assert EXPECTED <= admitted.names()
+        for sock in (anon_sock, wrong):
+            sock.collect(lambda m: "sign in to gaitloop" in _texts(m), timeout_s=10)
+            assert LOCKED_TEXT in _texts(sock.messages)
+            assert not {n for n in sock.names() if n.startswith("/gaitloop")}
+        access = v.client_access()
+        assert sorted(access.values(), key=str) == [False, False, True]
+        assert sorted(v.client_trials().values(), key=str) == [7, None, None]
+        _walk(bus, 7, feed, seconds=1.0)  # the stream reaches the admitted client only
+        assert len(bus.registry) == 1
+        # the session ends (sign-out, expiry): the next re-check locks the client out
+        feed.required_token = "tok-new"
+        assert _wait(lambda: not any(v.client_access().values()))
+        assert _wait(lambda: set(v.client_trials().values()) == {None})
+        assert _wait(lambda: len(bus.registry) == 0)
+        admitted.collect(lambda m: "sign in to gaitloop" in _texts(m), timeout_s=10)
+        assert LOCKED_TEXT in _texts(admitted.messages)
+    finally:
+        for sock in socks:
+            sock.close()
+        v.close()
+
+
+def test_the_db_feed_admits_signed_in_readers_of_trials(
+    client_as: Callable[[str], TestClient], anon: TestClient,
+    db_session_factory: sessionmaker[Session],
+) -> None:
+    feed = DbViewerFeed(db_session_factory)
+    tokens = {role: client_as(role).cookies.get("gaitloop_session")
+              for role in ("clinician", "therapist", "researcher", "admin")}
+    assert all(tokens.values())
+    assert {role: feed.may_watch(tok) for role, tok in tokens.items()} == {
+        "clinician": True, "therapist": True, "researcher": True, "admin": False}
+    assert feed.may_watch(None) is False and feed.may_watch("") is False
+    assert feed.may_watch("not-a-session") is False
+    clin = client_as("clinician")
+    token = clin.cookies.get("gaitloop_session")
+    assert feed.may_watch(token) is True
+    assert clin.post(f"{API}/auth/logout").status_code == 204
+    assert feed.may_watch(token) is False  # a revoked session no longer watches

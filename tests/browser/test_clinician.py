@@ -46,6 +46,26 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
     frame = page.locator("#viewer-3d iframe.viewer-frame")
     expect(frame).to_have_count(1)
     assert f"%2Ftrial%2F{trial_id}" in (frame.get_attribute("src") or "")
+    # the viewer (another port) admits this browser by its sign-in and shows this trial (viser
+    # handles its messages in animation frames, which Chromium does not run off screen)
+    frame.scroll_into_view_if_needed()
+    content = frame.element_handle().content_frame()
+    assert content is not None
+    content.wait_for_function(
+        f"() => document.body.innerText.includes('Trial {trial_id} ·')"
+        " && !document.body.innerText.includes('sign in to gaitloop')",
+        timeout=30_000, polling=500)
+    page.evaluate("window.scrollTo(0, 0)")  # off screen again: no software-WebGL frames
+    stranger = page.context.browser.new_context()  # no sign-in: the same URL shows nothing
+    try:
+        other = stranger.new_page()
+        other.goto(frame.get_attribute("src") or "")
+        other.wait_for_function(
+            "() => document.body.innerText.includes('sign in to gaitloop in this browser')",
+            timeout=30_000, polling=500)
+        assert "Trial " not in other.inner_text("body")
+    finally:
+        stranger.close()
     page.get_by_label("Reason for your answer (optional)").fill("as the heuristic says")
     page.get_by_role("button", name="Agree with the recommendation", exact=True).click()
     expect(page.get_by_test_id("answer-note")).to_contain_text("Logged: ✓ agree")

@@ -126,9 +126,11 @@ def start_background_services(app: FastAPI) -> None:
 
         app.state.session_walkers = SessionWalkers(app.state.session_factory)
     if getattr(app.state, "viewer", None) is None:  # the 3D viewer (its own thread and port)
+        from gaitloop.api.auth import SESSION_COOKIE
         from gaitloop.services.viewer_feed import start_viewer
 
-        app.state.viewer = start_viewer(settings, app.state.session_factory)
+        app.state.viewer = start_viewer(settings, app.state.session_factory,
+                                        session_cookie=SESSION_COOKIE)
 
 
 def stop_background_services(app: FastAPI) -> None:

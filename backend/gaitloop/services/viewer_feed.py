@@ -20,7 +20,10 @@ from gaitloop.viz.feed import TrialSummary, TrialView
 
 log = logging.getLogger("gaitloop.viewer")
 
-__all__ = ["DbViewerFeed", "start_viewer", "stop_viewer"]
+# Who may watch live trials in the viewer: the roles that may read a trial (GET /trials/{id}).
+WATCH_ROLES = frozenset({"clinician", "therapist", "researcher"})
+
+__all__ = ["WATCH_ROLES", "DbViewerFeed", "start_viewer", "stop_viewer"]
 
 
 class DbViewerFeed:
@@ -42,6 +45,16 @@ class DbViewerFeed:
         with read_only(self.factory) as session:
             return [TrialSummary(int(tid), f"Trial {tid} · {code}") for tid, code in
                     session.execute(q)]
+
+    def may_watch(self, session_token: str | None) -> bool:
+        """True for an open session of an active user whose role may read trials."""
+        from gaitloop.services.auth import session_user
+
+        if not session_token:
+            return False
+        with read_only(self.factory) as session:
+            found = session_user(session, session_token)
+        return found is not None and found[1].role in WATCH_ROLES
 
     def trial(self, trial_id: int) -> TrialView | None:
         from gaitloop.services.feature_store import mean_matrix
@@ -92,8 +105,11 @@ class DbViewerFeed:
             )
 
 
-def start_viewer(settings: Any, factory: sessionmaker[Session]) -> Any:
+def start_viewer(settings: Any, factory: sessionmaker[Session], *, session_cookie: str) -> Any:
     """Start the viewer for the app on a background thread (None if disabled).
+
+    ``session_cookie`` is the name of the app's session cookie: the viewer admits a browser
+    only with a valid sign-in (:mod:`gaitloop.viz.access`).
 
     The app does not wait: viser's import takes ≈ 2 s. If the port is taken (another worker
     serves the viewer), the viewer stands down and logs it; the API is unaffected either way.
@@ -102,7 +118,8 @@ def start_viewer(settings: Any, factory: sessionmaker[Session]) -> Any:
         return None
     from gaitloop.viz.viewer import TrialViewer
 
-    viewer = TrialViewer(DbViewerFeed(factory), host=settings.host, port=settings.viewer_port)
+    viewer = TrialViewer(DbViewerFeed(factory), host=settings.host, port=settings.viewer_port,
+                         session_cookie=session_cookie)
     viewer.start_background()
     return viewer
 

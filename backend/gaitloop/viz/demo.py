@@ -62,6 +62,7 @@ class DemoFeed:
             model_version=1, features=self.features, recommendation=rec,
             body=self.body if device == "virtual" else None)}
         self.calls = 0
+        self.required_token: str | None = None
 
     def live_trials(self) -> list[TrialSummary]:
         return [TrialSummary(v.trial_id, v.label) for v in
@@ -70,6 +71,10 @@ class DemoFeed:
     def trial(self, trial_id: int) -> TrialView | None:
         self.calls += 1
         return self.views.get(trial_id)
+
+    def may_watch(self, session_token: str | None) -> bool:
+        """In-memory demo trials have no accounts: with ``required_token`` unset, anyone."""
+        return self.required_token is None or session_token == self.required_token
 
 
 def measurement_payload(channels: dict[str, np.ndarray], fs: float, plot_hz: float = 25.0

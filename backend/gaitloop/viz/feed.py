@@ -64,3 +64,6 @@ class ViewerFeed(Protocol):
 
     def trial(self, trial_id: int) -> TrialView | None:
         """The trial, or None if it does not exist."""
+
+    def may_watch(self, session_token: str | None) -> bool:
+        """Whether the holder of this app session token may watch live trials."""

@@ -58,6 +58,9 @@ class ClientState:
     info_key: Any = None
     options: dict[str, int | None] = field(default_factory=dict)
     ready: bool = False
+    token: str | None = None  # the app session cookie sent with the websocket handshake
+    allowed: bool | None = None  # may watch trials (None: not checked yet); see viz.access
+    checked_at: float = 0.0  # monotonic time of the last sign-in check
 
     def advance(self, dt: float) -> None:
         """Play ``dt`` seconds (× :attr:`speed`) of queued samples into :attr:`sample`.

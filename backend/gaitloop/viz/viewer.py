@@ -11,7 +11,8 @@ Threads (none of them the API's event loop):
 
 A client chooses its trial by the websocket path ``/trial/<id>`` (the URL contract of
 :mod:`gaitloop.viz.urls`) or by the GUI dropdown; without either it shows the newest running
-trial.
+trial. It sees nothing unless the app's session cookie came with its handshake and the feed
+admits that session (:mod:`.access`; re-checked every ``auth_recheck_s``).
 
 This module is the server's lifecycle, its callbacks and the worker loop; what it keeps per
 client and trial is :mod:`.state`, and the scene is built by :mod:`.legs` (treadmill, live and
@@ -30,6 +31,7 @@ import time
 from typing import Any
 
 from gaitloop.viz import kinematics as kin
+from gaitloop.viz.access import lock_out, session_token
 from gaitloop.viz.controls import PLACEMENTS, SPEEDS, build_controls, info_text, update_options
 from gaitloop.viz.feed import ViewerFeed
 from gaitloop.viz.landscape_panel import build_landscape
@@ -56,11 +58,16 @@ class TrialViewer:
         host, port: where viser listens (port 0: any free port, for tests).
         frame_hz: scene update rate (the measurement stream is decimated to ~25 Hz).
         bus: the event bus to subscribe to (default: the process-wide bus at ``start``).
+        session_cookie: name of the app's session cookie read from the websocket handshake.
+        auth_recheck_s: how often an admitted client's session is checked again (s).
     """
 
     def __init__(self, feed: ViewerFeed, *, host: str = "0.0.0.0", port: int = 8081,
-                 frame_hz: float = 25.0, bus: Any = None) -> None:
+                 frame_hz: float = 25.0, bus: Any = None,
+                 session_cookie: str = "gaitloop_session", auth_recheck_s: float = 30.0) -> None:
         self.feed = feed
+        self.session_cookie = session_cookie
+        self.auth_recheck_s = float(auth_recheck_s)
         self.host, self.requested_port = host, int(port)
         self.frame_hz = float(frame_hz)
         self._bus = bus
@@ -167,14 +174,17 @@ class TrialViewer:
 
     # --- viser callbacks (viser's threads): record, never render ----------------------------
     def _on_connect(self, client: Any) -> None:
-        requested = None
-        try:  # the websocket path the page connected with (see gaitloop.viz.urls)
+        requested, token = None, None
+        try:  # the handshake the page connected with: path (gaitloop.viz.urls) and cookie
             conn = self.server._websock_server._live_connections.get(client.client_id)
-            requested = trial_from_path(conn.request.path) if conn is not None else None
-        except Exception:
-            log.debug("could not read the websocket path", exc_info=True)
+            if conn is not None:
+                requested = trial_from_path(conn.request.path)
+                token = session_token(conn.request.headers, self.session_cookie)
+        except Exception:  # no token: the client is locked out, never let in by accident
+            log.debug("could not read the websocket handshake", exc_info=True)
         with self._lock:
-            self._clients[client.client_id] = ClientState(client, requested=requested)
+            self._clients[client.client_id] = ClientState(client, requested=requested,
+                                                          token=token)
 
     def _on_disconnect(self, client: Any) -> None:
         with self._lock:
@@ -250,9 +260,32 @@ class TrialViewer:
                 log.exception("viewer frame failed")
             self._stop.wait(max(0.0, period - (time.monotonic() - now)))
 
+    def _admitted(self, clients: list[ClientState], now: float) -> list[ClientState]:
+        """The clients whose sign-in admits them; newly refused ones are locked out."""
+        out = []
+        for cv in clients:
+            if cv.allowed is None or (cv.allowed and now - cv.checked_at > self.auth_recheck_s):
+                try:
+                    ok = bool(self.feed.may_watch(cv.token))
+                except Exception:  # cannot check now: keep the last verdict, refuse a new one
+                    log.exception("viewer sign-in check failed")
+                    ok = bool(cv.allowed)
+                cv.checked_at = now
+                if not ok and cv.allowed is not False:
+                    with self._lock:
+                        if cv.trial_id is not None:
+                            self._detach(cv)
+                        cv.requested = None
+                    lock_out(cv)
+                cv.allowed = ok
+            if cv.allowed:
+                out.append(cv)
+        return out
+
     def _tick(self, dt: float, now: float) -> None:
         with self._lock:
             clients = list(self._clients.values())
+        clients = self._admitted(clients, now)
         if not clients:
             return
         if now - self._listed_at > _LIST_EVERY_S or any(not c.ready for c in clients):
@@ -321,6 +354,11 @@ class TrialViewer:
         """client id → trial shown."""
         with self._lock:
             return {cid: cv.trial_id for cid, cv in self._clients.items()}
+
+    def client_access(self) -> dict[int, bool | None]:
+        """client id → admitted (None: not checked yet)."""
+        with self._lock:
+            return {cid: cv.allowed for cid, cv in self._clients.items()}
 
     def node_names(self, client_id: int) -> list[str]:
         with self._lock:
