@@ -207,10 +207,12 @@ class LiveServer:
         return self.log.read()
 
     def stop(self) -> None:
+        import subprocess
+
         self.proc.terminate()
         try:
             self.proc.wait(timeout=15)
-        except Exception:
+        except subprocess.TimeoutExpired:
             self.proc.kill()
         self.log.close()
 
@@ -224,7 +226,7 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         server.stop()
 
 
-def signed_in(server: "LiveServer", username: str, password: str = DEMO_PASSWORD):  # type: ignore[no-untyped-def]
+def signed_in(server: LiveServer, username: str, password: str = DEMO_PASSWORD):  # type: ignore[no-untyped-def]
     """An httpx client of ``server`` signed in as ``username``, carrying the CSRF header."""
     import httpx
 

@@ -34,7 +34,7 @@ def iter_sse(response: httpx.Response) -> Iterator[SSE]:
             yield SSE("comment", line[1:].strip(), None)  # keep-alive: lets readers check time
         else:
             name, _, value = line.partition(":")
-            value = value[1:] if value.startswith(" ") else value
+            value = value.removeprefix(" ")
             if name == "event":
                 event = value
             elif name == "data":

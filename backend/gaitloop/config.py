@@ -13,7 +13,7 @@ from typing import Literal
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-__all__ = ["AppSettings", "get_settings", "ConfigError"]
+__all__ = ["AppSettings", "ConfigError", "get_settings"]
 
 
 class ConfigError(ValueError):
@@ -58,7 +58,7 @@ class AppSettings(BaseSettings):
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "AppSettings":
+    def _check(self) -> AppSettings:
         if self.workers > 1 and self.is_sqlite:
             raise ConfigError("GAITLOOP_WORKERS > 1 needs PostgreSQL; SQLite runs one process")
         if self.is_sqlite and (self.job_queue == "procrastinate" or self.event_bus == "postgres"):

@@ -8,7 +8,6 @@ the trial's nodes; measurement events on the bus animate the legs.
 from __future__ import annotations
 
 import json
-
 import time
 from collections.abc import Callable, Iterator
 

@@ -15,7 +15,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("gaitloop.api")
 
-__all__ = ["APIError", "install_error_handlers", "error_body"]
+__all__ = ["APIError", "error_body", "install_error_handlers"]
 
 
 class APIError(Exception):

@@ -166,7 +166,7 @@ class TrainedModel:
             raise ValueError(f"a model needs {len(PHASES)} reward models, got {len(rewards)}")
         forward = None
         if d.get("forward") is not None:
-            from .forward import ForwardBundle  # noqa: PLC0415
+            from .forward import ForwardBundle
 
             forward = ForwardBundle.from_dict(d["forward"])
         return cls(

@@ -30,6 +30,7 @@ import numpy as np
 __all__ = [
     "CHANNEL_UNITS",
     "JOINTS",
+    "PLOT_CHANNELS",
     "POWER_CHANNELS",
     "REQUIRED_CHANNELS",
     "SIDES",
@@ -37,7 +38,6 @@ __all__ = [
     "Recording",
     "RecordingError",
     "channel_name",
-    "PLOT_CHANNELS",
     "plot_payload",
 ]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 from alembic import command
 from alembic.config import Config
 
-__all__ = ["alembic_config", "upgrade", "downgrade", "check", "current_revision"]
+__all__ = ["alembic_config", "check", "current_revision", "downgrade", "upgrade"]
 
 _ROOT = Path(__file__).resolve().parents[3]
 

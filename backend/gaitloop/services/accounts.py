@@ -13,13 +13,13 @@ from sqlalchemy.orm import Session
 from gaitloop.db.models import ROLES, AuditEntry, User
 
 __all__ = [
+    "MIN_PASSWORD_LENGTH",
     "AccountError",
     "UserInfo",
-    "hash_password",
-    "verify_password",
     "create_user",
+    "hash_password",
     "list_users",
-    "MIN_PASSWORD_LENGTH",
+    "verify_password",
 ]
 
 MIN_PASSWORD_LENGTH = 10

@@ -27,7 +27,7 @@ from gaitloop.services.feature_store import features_to_json
 from gaitloop.services.recording_store import encode_recording
 from gaitloop.services.virtual_device import body_seed, virtual_body
 
-__all__ = ["seed_demo_study", "DEMO_PREFIX"]
+__all__ = ["DEMO_PREFIX", "seed_demo_study"]
 
 DEMO_PREFIX = "D"
 TRANSIENT_S = 15.0

@@ -15,7 +15,7 @@ import procrastinate.schema
 
 from gaitloop.services.pg_bus import conninfo
 
-__all__ = ["QUEUE", "TASK_NAME", "blueprint", "make_app", "ProcrastinateRunner", "apply_schema"]
+__all__ = ["QUEUE", "TASK_NAME", "ProcrastinateRunner", "apply_schema", "blueprint", "make_app"]
 
 QUEUE = "gaitloop-jobs"
 TASK_NAME = "gaitloop.run_job"

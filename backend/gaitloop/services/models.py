@@ -11,7 +11,7 @@ from gaitloop.db.base import utcnow
 from gaitloop.db.models import ModelVersion
 from gaitloop.services import audit, events
 
-__all__ = ["ModelError", "model_summary", "activate", "next_version", "list_models"]
+__all__ = ["ModelError", "activate", "list_models", "model_summary", "next_version"]
 
 
 class ModelError(Exception):

@@ -24,14 +24,15 @@ from gaitloop.core.settings import as_array
 from gaitloop.core.signals import Recording, RecordingError, plot_payload
 from gaitloop.db.base import utcnow
 from gaitloop.db.engine import read_only
-from gaitloop.db.models import Condition, Recording as RecordingRow, StudySession, Subject
+from gaitloop.db.models import Condition, StudySession, Subject
+from gaitloop.db.models import Recording as RecordingRow
 from gaitloop.services import audit, events
 from gaitloop.services.feature_store import features_to_json
 from gaitloop.services.recording_store import encode_recording
 
 log = logging.getLogger("gaitloop.walker")
 
-__all__ = ["WalkerConfig", "SessionWalkers", "session_stream"]
+__all__ = ["SessionWalkers", "WalkerConfig", "session_stream"]
 
 
 def session_stream(session_id: int) -> str:

@@ -47,10 +47,10 @@ from gaitloop.db.models import (
 __all__ = [
     "FilterError",
     "StudyFilter",
-    "parse_filter",
     "agreement_from_rows",
     "clean_json",
     "interrater",
+    "parse_filter",
     "person_codes",
     "records_from_rows",
     "response_agreement",

@@ -34,7 +34,7 @@ from gaitloop.core.phases import PHASES
 from gaitloop.core.settings import FIXED_SETTINGS, SETTING_KEYS
 from gaitloop.core.signals import CHANNEL_UNITS, Recording
 
-__all__ = ["TidyTables", "write_tidy", "read_tidy", "tidy_arrays", "FORMAT_VERSION", "UNITS"]
+__all__ = ["FORMAT_VERSION", "UNITS", "TidyTables", "read_tidy", "tidy_arrays", "write_tidy"]
 
 FORMAT_VERSION = "gaitloop-tidy/1"
 FIXED_KEYS = tuple(s.key for s in FIXED_SETTINGS)

@@ -23,7 +23,7 @@ from gaitloop.sim.subjects import sample_subject
 
 log = logging.getLogger("gaitloop.device")
 
-__all__ = ["body_seed", "virtual_body", "VirtualDevice"]
+__all__ = ["VirtualDevice", "body_seed", "virtual_body"]
 
 
 def body_seed(code: str) -> int:

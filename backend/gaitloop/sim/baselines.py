@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gaitloop.core.settings import SETTINGS, SETTING_KEYS
+from gaitloop.core.settings import SETTING_KEYS, SETTINGS
 
 from .protocols import HEURISTIC_RULES
 
@@ -45,7 +45,7 @@ def can_move(
 
 
 def _step(ctx, strategy: str, options: Sequence[tuple[str, int]]):
-    from gaitloop.core.control import step_recommendation  # noqa: PLC0415 — core (issue 3)
+    from gaitloop.core.control import step_recommendation
 
     key, direction = options[0] if options else (None, 0)
     return step_recommendation(ctx, key, direction, fallbacks=list(options[1:]), strategy=strategy)

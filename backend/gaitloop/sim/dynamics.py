@@ -15,7 +15,7 @@ import numpy as np
 
 from .subjects import G, Subject
 
-__all__ = ["LegParameters", "leg_parameters", "passive_torques", "contact_jacobian", "load_weight"]
+__all__ = ["LegParameters", "contact_jacobian", "leg_parameters", "load_weight", "passive_torques"]
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["evaluate_study", "mean_reversion_table5", "issue_shape"]
+__all__ = ["evaluate_study", "issue_shape", "mean_reversion_table5"]
 
 
 def _pair(leaf: Mapping[str, Any]) -> list[float | None]:
@@ -44,11 +44,14 @@ def _map(d: Mapping[str, Any], key: Callable[[str], str]) -> dict[str, Any]:
 
 def mean_reversion_table5(dataset, splits: int, seed: int, val_fraction: float = 0.2) -> dict[str, Any]:
     """Table V of the mean-reversion baseline on core's splits (same aggregate leaves as core)."""
-    from gaitloop.core.control import StepContext  # noqa: PLC0415
-    from gaitloop.core.evaluation import (  # noqa: PLC0415
-        aggregate, make_splits, table5_case, table5_percentages,
+    from gaitloop.core.control import StepContext
+    from gaitloop.core.evaluation import (
+        aggregate,
+        make_splits,
+        table5_case,
+        table5_percentages,
     )
-    from gaitloop.core.strategies import MeanReversionRecommender  # noqa: PLC0415
+    from gaitloop.core.strategies import MeanReversionRecommender
 
     keys = dataset.condition_keys()
     phys = dataset.physiological_of_rows()
@@ -73,7 +76,7 @@ def issue_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any
     t3 = {f"S{s}": _map(v, lambda k: k if k in ("overall",) or not k.isdigit() else f"d{k}")
           for s, v in core_result["table3"].items()}
     t4 = _map(core_result["table4"], lambda k: k)
-    case = lambda k: k.lower() if k in ("C1", "C2", "C3") else k  # noqa: E731
+    case = lambda k: k.lower() if k in ("C1", "C2", "C3") else k
     t5: dict[str, Any] = {f"S{s}": _map(v, case) for s, v in core_result["table5"].items()}
     t5["mean_reversion"] = _map(mean_reversion, case)
     meta = {k: core_result[k] for k in ("splits", "seed", "levels", "n_rows", "n_conditions",
@@ -83,7 +86,7 @@ def issue_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any
 
 def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: int | None = None) -> dict[str, Any]:
     """Run core's cross-validation and the mean-reversion baseline; issue 4's JSON shape."""
-    from gaitloop.core.evaluation import cross_validate  # noqa: PLC0415
+    from gaitloop.core.evaluation import cross_validate
 
     core = cross_validate(dataset, splits=splits, seed=seed, progress=progress, workers=workers)
     return issue_shape(core, mean_reversion_table5(dataset, splits, seed))

@@ -22,7 +22,7 @@ from .observables import _preferred_at, observe
 from .physiology import IDX, reference_curves
 from .subjects import Subject
 
-__all__ = ["GroundTruth", "ground_truth", "GPS_MCID_DEG"]
+__all__ = ["GPS_MCID_DEG", "GroundTruth", "ground_truth"]
 
 GPS_MCID_DEG = 1.6
 _C51 = np.linspace(0.0, 100.0, 51)

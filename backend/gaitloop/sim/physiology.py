@@ -19,25 +19,25 @@ from functools import lru_cache
 
 import numpy as np
 
-from gaitloop.core.settings import SETTINGS, SETTING_KEYS, as_array
+from gaitloop.core.settings import SETTING_KEYS, SETTINGS, as_array
 
 from .subjects import G, Subject
 from .templates import template
 
 __all__ = [
-    "HS_GI",
-    "K_ORTHOSIS_HZ",
     "C_GRID",
+    "HS_GI",
+    "IDX",
+    "K_ORTHOSIS_HZ",
     "clinical_cycle",
-    "v_hat",
-    "stance_fraction",
+    "ipg_settings",
+    "leg_geometry",
+    "preferred_settings",
     "preferred_stride_m",
     "reference_curves",
-    "leg_geometry",
     "stance_excursion_m",
-    "preferred_settings",
-    "ipg_settings",
-    "IDX",
+    "stance_fraction",
+    "v_hat",
 ]
 
 HS_GI = 35.0  # gait index at heel strike (notes §1.3; 33–37 plausible)

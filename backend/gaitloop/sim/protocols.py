@@ -17,23 +17,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitloop.core.settings import SETTINGS, SETTING_KEYS
+from gaitloop.core.settings import SETTING_KEYS, SETTINGS
 
 from .physiology import IDX, ipg_settings
 from .subjects import Subject
 
 __all__ = [
-    "ProtocolSet",
-    "TABLE_VIII",
-    "data_collection_protocol",
-    "PROTOCOLS",
-    "SPACE_FILLING_BOX",
-    "space_filling_protocol",
-    "Scenario",
-    "SCENARIOS",
-    "scenario_settings",
-    "apply_deviation",
     "HEURISTIC_RULES",
+    "PROTOCOLS",
+    "SCENARIOS",
+    "SPACE_FILLING_BOX",
+    "TABLE_VIII",
+    "ProtocolSet",
+    "Scenario",
+    "apply_deviation",
+    "data_collection_protocol",
+    "scenario_settings",
+    "space_filling_protocol",
 ]
 
 
@@ -122,7 +122,7 @@ def space_filling_protocol(subject: Subject, n_sets: int = 32, seed: int = 0) ->
     :data:`SPACE_FILLING_BOX` around the subject's IPG, shrunk by half towards the IPG so that
     most sets stay walkable (multi-setting deviations compound), snapped to grid and range.
     Same number of walks (and time) as Table VIII."""
-    from scipy.stats import qmc  # noqa: PLC0415
+    from scipy.stats import qmc
 
     code_seed = int.from_bytes(subject.code.encode()[-4:].rjust(4, b"\0"), "little")
     sob = qmc.Sobol(len(SETTING_KEYS), scramble=True, seed=np.random.default_rng([seed, code_seed]))

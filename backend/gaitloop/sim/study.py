@@ -26,7 +26,7 @@ from .protocols import data_collection_protocol, space_filling_protocol
 from .subjects import Subject, sample_subjects
 from .therapist import RaterProfile, VirtualTherapist, sample_raters, view_walk
 
-__all__ = ["Condition", "SimulatedStudy", "simulate_study", "TRANSIENT_S", "RATED_S"]
+__all__ = ["RATED_S", "TRANSIENT_S", "Condition", "SimulatedStudy", "simulate_study"]
 
 TRANSIENT_S = 15.0
 RATED_S = 60.0
@@ -95,7 +95,7 @@ class SimulatedStudy:
 
     def to_dataset(self):
         """The study as a :class:`gaitloop.core.dataset.Dataset` (issue 3's container)."""
-        from gaitloop.core.dataset import Dataset  # noqa: PLC0415 — core may arrive later
+        from gaitloop.core.dataset import Dataset
 
         a = self.arrays()
         return Dataset(
@@ -196,10 +196,10 @@ def simulate_study(
 
 def study_tables(study: SimulatedStudy, *, raw: bool = False):
     """The study in the tidy-table format (:mod:`gaitloop.services.tidy`)."""
-    from gaitloop.core.features import FEATURE_NAMES  # noqa: PLC0415
-    from gaitloop.core.phases import PHASES  # noqa: PLC0415
-    from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS  # noqa: PLC0415
-    from gaitloop.services.tidy import TidyTables  # noqa: PLC0415
+    from gaitloop.core.features import FEATURE_NAMES
+    from gaitloop.core.phases import PHASES
+    from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS
+    from gaitloop.services.tidy import TidyTables
 
     t = TidyTables(metadata={"source": "gaitloop.sim", "seed": study.seed,
                              "raters": [r.name for r in study.raters]})

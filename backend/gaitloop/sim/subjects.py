@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Subject", "sample_subject", "sample_subjects", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "AGE_RANGE"]
+__all__ = ["AGE_RANGE", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "Subject", "sample_subject", "sample_subjects"]
 
 HEIGHT_RANGE_M = (1.58, 1.93)
 MASS_RANGE_KG = (52.0, 93.0)

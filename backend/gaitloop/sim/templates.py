@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FourierCurve", "THIGH", "KNEE", "blend_weight", "Template", "template", "V_HAT_BINS"]
+__all__ = ["KNEE", "THIGH", "V_HAT_BINS", "FourierCurve", "Template", "blend_weight", "template"]
 
 V_HAT_BINS = (0.172, 0.290)  # dimensionless speed v/√(gL) of Schwartz VerySlow and Slow
 

@@ -30,12 +30,12 @@ from .subjects import Subject
 
 __all__ = [
     "RaterProfile",
-    "sample_raters",
-    "WalkView",
-    "view_walk",
-    "VirtualTherapist",
     "Response",
+    "VirtualTherapist",
+    "WalkView",
     "is_physiological",
+    "sample_raters",
+    "view_walk",
 ]
 
 Response = str  # "agree" | "disagree" | "unsure"

@@ -17,7 +17,7 @@ def health(request: Request) -> JSONResponse:
     try:
         with request.app.state.engine.connect() as conn:
             conn.execute(text("SELECT 1"))
-    except Exception as exc:  # any driver error means unreachable
+    except Exception as exc:  # noqa: BLE001 — any driver error means unreachable
         reason = type(exc).__name__ + ": " + str(exc).splitlines()[0][:200]
         return JSONResponse(
             {

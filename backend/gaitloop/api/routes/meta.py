@@ -24,8 +24,8 @@ def _spec(s: SettingSpec, symbol: str | None) -> dict[str, Any]:
 
 def meta() -> dict[str, Any]:
     """The reference data as one JSON-ready mapping."""
-    from gaitloop.sim.observables import OBSERVATIONS
     from gaitloop.services.trial_engine import EngineConfig
+    from gaitloop.sim.observables import OBSERVATIONS
     from gaitloop.sim.protocols import SCENARIOS
 
     engine = EngineConfig()

@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["TrainIn", "JobOut", "ModelOut"]
+__all__ = ["JobOut", "ModelOut", "TrainIn"]
 
 
 class TrainIn(BaseModel):

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["TrialIn", "ResponseIn", "ApplyIn", "StepRatingsIn", "SamplesIn", "DeviceSettingsIn"]
+__all__ = ["ApplyIn", "DeviceSettingsIn", "ResponseIn", "SamplesIn", "StepRatingsIn", "TrialIn"]
 
 
 class TrialIn(BaseModel):
