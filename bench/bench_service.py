@@ -193,6 +193,7 @@ async def one_trial(urls: list[str], k: int, token: str, clin_cookies: dict, csr
             arrived[b"recommendation"] = loop.create_future()
             arrived[b"stop"] = arrived[b"recommendation"]
             t0 = time.perf_counter()
+            out["sent"].append((step, time.time()))
             (await dev.post(f"{API}/devices/{tid}/samples", content=chunks[-1])).raise_for_status()
             t1 = await asyncio.wait_for(arrived[b"recommendation"], 60)
             out["measure"].append(t1 - t0)
@@ -217,7 +218,7 @@ def _client_process(args: tuple) -> dict[str, list[float]]:
     urls, token, cookies, csrf, n, rounds, pace_s, first, step, gap_s = args
     chunk_s = 0.5
     chunks = encoded_chunks(200.0, 45.0, int(200 * chunk_s))
-    out: dict[str, list[float]] = {"measure": [], "bare_event": []}
+    out: dict[str, list] = {"measure": [], "bare_event": [], "sent": []}
 
     async def run() -> None:
         await asyncio.gather(*(one_trial(urls, k, token, cookies, csrf, 1, rounds, chunks, out,
@@ -253,8 +254,18 @@ def latency(urls: list[str], n_trials: int, rounds: int, speedup: float, process
                                                  chunk_s / speedup, i, processes, gap_s)
                                                 for i, k in enumerate(shares)]))
     out = {k: [v for p in parts for v in p[k]] for k in ("measure", "bare_event")}
-    return {k: {"p50_ms": 1000 * pct(v, 50), "p99_ms": 1000 * pct(v, 99),
-                "max_ms": 1000 * max(v), "n": len(v)} for k, v in out.items()}
+    result = {k: {"p50_ms": 1000 * pct(v, 50), "p99_ms": 1000 * pct(v, 99),
+                  "max_ms": 1000 * max(v), "n": len(v)} for k, v in out.items()}
+    # how close together the measurements completed: per round, the span of the completing
+    # chunks' send times and the 10–90 % range of them (all trials' clocks are this machine's)
+    sent: dict[int, list[float]] = {}
+    for p in parts:
+        for step, at in p["sent"]:
+            sent.setdefault(step, []).append(at)
+    result["completions_window_s"] = [
+        {"all": round(max(v) - min(v), 3), "p10_p90": round(pct(v, 90) - pct(v, 10), 3)}
+        for _, v in sorted(sent.items())]
+    return result
 
 
 # --- 2. rating throughput -------------------------------------------------------------------

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from sqlalchemy import func, select, text
+from sqlalchemy import bindparam, func, insert, select, text
 from sqlalchemy.orm import Session
 
 from gaitloop.db.hooks import on_commit
@@ -50,6 +50,7 @@ __all__ = [
     "job_stream",
     "last_event_id",
     "publish",
+    "publish_core",
     "publish_ephemeral",
     "subscribe_callback",
     "subscribe_thread",
@@ -328,14 +329,33 @@ def publish(session: Session, stream: str, kind: str, payload: dict[str, Any]) -
     ev = Event(stream=stream, kind=kind, payload=payload)
     session.add(ev)
     session.flush()
-    item = Persisted(stream, ev.id, prev, kind, payload, encode_payload(payload))
+    _signal(session, Persisted(stream, ev.id, prev, kind, payload, encode_payload(payload)))
+    return ev
+
+
+_LAST_ID = select(func.max(Event.id)).where(Event.stream == bindparam("stream"))
+_INSERT = insert(Event).returning(Event.id)  # built once: the trial engine's hot path
+_NOTIFY = text("SELECT pg_notify(:c, :p)")
+
+
+def publish_core(session: Session, stream: str, kind: str, payload: dict[str, Any]) -> Persisted:
+    """:func:`publish` with two Core statements and no ORM object (nothing to flush): for a
+    hot path that writes its change with Core too. Same row, same signals."""
+    conn = session.connection()
+    prev = int(conn.execute(_LAST_ID, {"stream": stream}).scalar() or 0)
+    eid = int(conn.execute(_INSERT, {"stream": stream, "kind": kind, "payload": payload}
+                           ).scalar_one())
+    item = Persisted(stream, eid, prev, kind, payload, encode_payload(payload))
+    _signal(session, item)
+    return item
+
+
+def _signal(session: Session, item: Persisted) -> None:
     if session.get_bind().dialect.name == "postgresql":
         # Delivered by PostgreSQL at commit to every process's listener (dropped on rollback),
         # whatever bus this process runs (a job worker has none of its own).
-        session.execute(text("SELECT pg_notify(:c, :p)"),
-                        {"c": PG_CHANNEL, "p": notification(item)})
+        session.execute(_NOTIFY, {"c": PG_CHANNEL, "p": notification(item)})
     _bus.announce(session, item)
-    return ev
 
 
 def notification(item: Persisted) -> str:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 import threading
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session, defer
 
 from gaitloop.core.control import (
@@ -38,10 +39,12 @@ from gaitloop.services.feature_store import mean_matrix
 HISTORY_STRATEGIES = frozenset({"forward"})
 
 __all__ = [
+    "TrialContext",
     "load_model",
-    "recommend_for_trial",
+    "recommend",
     "recommendation_dict",
     "recommender_for",
+    "trial_context",
     "trial_history",
 ]
 
@@ -80,10 +83,15 @@ def recommender_for(row: ModelVersion, strategy: str, seed: int = 0) -> Recommen
 
 
 def _bounds(subject: Subject) -> dict[str, tuple[float, float]] | None:
-    if not subject.safety_bounds:
+    return _bounds_of(subject.safety_bounds)
+
+
+def _bounds_of(stored: dict[str, Any] | None) -> dict[str, tuple[float, float]] | None:
+    """Stored safety bounds (``{key: {lo, hi}}`` or ``{key: [lo, hi]}``) as tuples."""
+    if not stored:
         return None
     out = {}
-    for k, b in subject.safety_bounds.items():
+    for k, b in stored.items():
         out[k] = (float(b["lo"]), float(b["hi"])) if isinstance(b, dict) else (float(b[0]),
                                                                                float(b[1]))
     return out
@@ -142,27 +150,100 @@ def trial_history(
     return now, tuple(visits)
 
 
-def recommend_for_trial(
-    session: Session, trial: Trial, step: TrialStep, features: np.ndarray
-) -> dict[str, Any]:
-    """The trial strategy's recommendation for raw mean-of-legs features (4, 12)."""
-    # the row without its (large) parameters and metrics: load_model parses them once per
-    # process, so they are read from the database only on its first use
-    row = session.scalar(select(ModelVersion)
-                         .options(defer(ModelVersion.parameters), defer(ModelVersion.metrics))
-                         .where(ModelVersion.id == trial.model_id))
-    subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
-    ratings, history = (trial_history(session, trial, step) if trial.strategy in HISTORY_STRATEGIES
+@dataclass(frozen=True)
+class TrialContext:
+    """What a live trial's recommendation needs, read in one query (:func:`trial_context`)."""
+
+    trial_id: int
+    model_id: int
+    strategy: str
+    settings: dict[str, float]  # the trial's current (adapted) settings, physical units
+    locked: tuple[str, ...]
+    safety_bounds: dict[str, Any] | None
+    step_id: int
+    step_index: int  # the trial's latest step
+    condition_id: int | None
+    awaiting: bool  # the trial runs and its latest step has no recommendation yet
+
+
+_CONTEXT = (
+    select(Trial.model_id, Trial.strategy, Trial.current_settings, Trial.locked, Trial.state,
+           Subject.safety_bounds, TrialStep.id, TrialStep.index, TrialStep.condition_id,
+           TrialStep.recommendation.is_(None))
+    .join(StudySession, StudySession.id == Trial.session_id)
+    .join(Subject, Subject.id == StudySession.subject_id)
+    .join(TrialStep, TrialStep.trial_id == Trial.id)
+    .where(Trial.id == bindparam("trial_id"))
+    .order_by(TrialStep.index.desc())
+    .limit(1)
+)  # built once: it runs on every completed measurement
+
+
+def trial_context(session: Session, trial_id: int) -> TrialContext | None:
+    """The trial's latest step and what its recommendation needs (None: no such trial)."""
+    row = session.execute(_CONTEXT, {"trial_id": trial_id}).first()
+    if row is None:
+        return None
+    model_id, strategy, settings, locked, state, bounds, step_id, index, cond_id, empty = row
+    return TrialContext(trial_id, model_id, strategy, dict(settings), tuple(locked or ()), bounds,
+                        step_id, index, cond_id, state == "running" and bool(empty))
+
+
+@dataclass(frozen=True)
+class _ModelInfo:
+    """The parts of a stored model version a live recommendation reads (immutable once
+    trained); its parameters are parsed once by :func:`load_model`."""
+
+    id: int
+    version: int
+    training_snapshot: dict[str, Any]
+    parameters: None = None
+
+
+_infos: dict[int, _ModelInfo] = {}
+
+
+def _model_info(session: Session, model_id: int) -> _ModelInfo:
+    info = _infos.get(model_id)
+    if info is None:
+        row = session.scalar(select(ModelVersion).options(defer(ModelVersion.metrics))
+                             .where(ModelVersion.id == model_id))
+        if row is None:
+            raise ValueError(f"model {model_id} not found")
+        if row.parameters is not None:
+            load_model(row)
+        info = _ModelInfo(row.id, row.version, dict(row.training_snapshot or {}))
+        with _lock:
+            _infos[model_id] = info
+    return info
+
+
+def recommend(session: Session, ctx: TrialContext, features: np.ndarray) -> dict[str, Any]:
+    """The trial strategy's recommendation for raw mean-of-legs features (4, 12).
+
+    Reads nothing for the paper, mean-reversion and random strategies once the model version
+    is cached (``session`` is used on its first use, and for the forward strategy's history).
+    """
+    model = _model_info(session, ctx.model_id)
+    ratings, history = (_history(session, ctx) if ctx.strategy in HISTORY_STRATEGIES
                         else (None, ()))
-    rec = recommender_for(row, trial.strategy, seed=trial.id * 1000 + step.index).recommend(
+    bounds = _bounds_of(ctx.safety_bounds)
+    rec = recommender_for(model, ctx.strategy,  # type: ignore[arg-type]
+                          seed=ctx.trial_id * 1000 + ctx.step_index).recommend(
         StepContext(
             features=features,
-            settings=as_array(trial.current_settings),
-            locked=frozenset(trial.locked or ()),
-            bounds=_bounds(subject),
-            step_index=step.index,
+            settings=as_array(ctx.settings),
+            locked=frozenset(ctx.locked),
+            bounds=bounds,
+            step_index=ctx.step_index,
             ratings=ratings,
             history=history,
         )
     )
-    return recommendation_dict(rec, row.version)
+    return recommendation_dict(rec, model.version)
+
+
+def _history(session: Session, ctx: TrialContext) -> tuple[np.ndarray | None, tuple[Visit, ...]]:
+    trial = session.get(Trial, ctx.trial_id)
+    step = session.get(TrialStep, ctx.step_id)
+    return trial_history(session, trial, step)

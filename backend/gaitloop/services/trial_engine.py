@@ -2,10 +2,12 @@
 
 One :class:`TrialEngine` per app process holds a runtime per live trial: the samples since the
 current settings took effect. When the transient has passed (15 s, paper Appendix) and the
-measurement window is full, it builds a :class:`~gaitloop.core.signals.Recording`, stores it with
-its features on the step's condition, asks the trial's recommender, stores the recommendation on
-the step and publishes ``recommendation`` (or ``stop``). Between measurements it forwards
-decimated signals (~25 Hz) as ephemeral ``measurement`` events for live plots.
+measurement window is full, it builds a :class:`~gaitloop.core.signals.Recording`, computes its
+features, asks the trial's recommender, commits the recommendation on the step and publishes
+``recommendation`` (or ``stop``) — and only then stores the recording with its features on the
+step's condition (:class:`~gaitloop.services.recording_store.RecordingWriter`; docs/architecture.md
+says what a failed or interrupted store leaves). Between measurements it forwards decimated
+signals (~25 Hz) as ephemeral ``measurement`` events for live plots.
 
 Commands reach a running trial as persisted events (``settings_applied``, ``trial_finished``), so
 an apply handled by any app worker reaches the worker whose device is walking the subject.
@@ -18,23 +20,28 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy import bindparam, exists, func, update
+from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from gaitloop.core.features import extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import Recording, RecordingError, plot_payload
-from gaitloop.db.base import utcnow
+from gaitloop.db.base import UTCDateTime, utcnow
 from gaitloop.db.engine import read_only
 from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialStep
-from gaitloop.db.models import Recording as RecordingRow
 from gaitloop.services import events
 from gaitloop.services.feature_store import features_to_json
-from gaitloop.services.recording_store import encode_recording
+from gaitloop.services.recommenders import TrialContext, recommend, trial_context
+from gaitloop.services.recording_store import (
+    PendingRecording,
+    RecordingWriter,
+    report_lost_recordings,
+)
 from gaitloop.services.trials import current_step
 
 log = logging.getLogger("gaitloop.engine")
@@ -68,6 +75,7 @@ class _Runtime:
     wake: Any = None  # ThreadSubscription on the trial's stream
     last_poll: float = 0.0
     measured_at: float | None = None  # monotonic time the measurement completed (latency bench)
+    store: Future[bool] | None = None  # the latest recording's store (RecordingWriter)
 
 
 COMPLETION_WORKERS = 2  # threads that turn completed measurements into recommendations
@@ -76,7 +84,7 @@ COMPLETION_WORKERS = 2  # threads that turn completed measurements into recommen
 class TrialEngine:
     """Live trials of this process.
 
-    A completed measurement is handed to a small pool of worker threads (features, storage,
+    A completed measurement is handed to a small pool of worker threads (features,
     recommendation) instead of being processed on the thread that delivered the chunk: when
     many trials complete at once, a few busy threads finish them one after another while the
     event loop and the ingest requests keep getting the interpreter — fifty threads crunching
@@ -90,6 +98,8 @@ class TrialEngine:
         self._lock = threading.Lock()
         self._completions = ThreadPoolExecutor(COMPLETION_WORKERS,
                                                thread_name_prefix="gaitloop-measure")
+        self.recordings = RecordingWriter(factory)
+        self._report_lost()  # what an earlier run committed but never stored (one query)
 
     # --- lifecycle ------------------------------------------------------------------------
     def runtime(self, trial_id: int) -> _Runtime:
@@ -145,6 +155,13 @@ class TrialEngine:
         for trial_id in list(self._runtimes):
             self.stop(trial_id)
         self._completions.shutdown(wait=True)
+        self.recordings.close()  # stores what is queued
+
+    def _report_lost(self) -> None:
+        try:
+            report_lost_recordings(self.factory)
+        except Exception:  # e.g. a database without the schema yet; the next start looks again
+            log.exception("could not look for recordings lost by an earlier run")
 
     def active_trials(self) -> list[int]:
         with self._lock:
@@ -236,9 +253,20 @@ class TrialEngine:
         events.publish_ephemeral(events.trial_stream(rt.trial_id), "measurement", payload)
 
     def _measurement_complete(self, rt: _Runtime, step_index: int, recording: Recording) -> None:
+        """Features → recommendation → committed and pushed; then the recording is stored.
+
+        The critical path holds only what the recommendation needs: the features, one read of
+        the trial's context, and one short write (the step's recommendation, the condition's
+        times, the event). Validation for storage, compression, checksum and the INSERT of the
+        signals follow on :class:`RecordingWriter`'s thread, after the event has gone out.
+        """
+        previous = rt.store
+        if previous is not None and not previous.done():
+            # the trial's earlier recording is stored first (the forward strategy reads the
+            # earlier steps' features, and a trial's stores stay in order)
+            wait([previous], timeout=30.0)
         try:
-            rec = recording.validated()
-            fs = extract_features(rec, skip_s=self.config.transient_s)
+            fs = extract_features(recording, skip_s=self.config.transient_s)  # validates
         except RecordingError as exc:
             log.warning("trial %s step %s: unusable measurement (%s); measuring again",
                         rt.trial_id, step_index, exc)
@@ -247,49 +275,58 @@ class TrialEngine:
                                {"step": step_index, "reason": str(exc)})
             self.settings_took_effect(rt.trial_id, step_index)
             return
-        # Compression, serialisation and the recommendation itself before the write transaction:
-        # on SQLite it holds the database's one write lock, which 50 live trials share.
-        enc = encode_recording(rec)
-        stored = features_to_json(fs, self.config.transient_s)
+        # The recommendation before the write transaction: on SQLite it holds the database's
+        # one write lock, which all live trials share.
         with read_only(self.factory) as session:
-            trial, step = self._measured_step(session, rt.trial_id, step_index)
-            if step is None:
-                return
-            settings = dict(trial.current_settings)
-            from gaitloop.services.recommenders import recommend_for_trial
-
-            recommendation = recommend_for_trial(session, trial, step, fs.mean_legs())
+            ctx = trial_context(session, rt.trial_id)
+            if ctx is None or not ctx.awaiting or ctx.step_index != step_index:
+                return  # finished, or settings changed meanwhile: this measurement is nobody's
+            recommendation = recommend(session, ctx, fs.mean_legs())
+        kind = "stop" if recommendation["stop"] else "recommendation"
         with self.factory.begin() as session:
-            trial, step = self._measured_step(session, rt.trial_id, step_index)
-            if step is None or dict(trial.current_settings) != settings:
-                return  # settings changed meanwhile; this measurement belongs to nothing
-            cond = session.get(Condition, step.condition_id)
-            session.add(RecordingRow(
-                condition_id=cond.id, source=rt.source, sample_rate=enc.sample_rate,
-                n_samples=enc.n_samples, channels=enc.channels, data=enc.data, sha256=enc.sha256,
-                features=stored))
-            now = utcnow()
-            cond.steady_at = cond.steady_at or now
-            cond.ended_at = now
-            step.recommendation = recommendation
-            step.algorithm_stop = bool(recommendation["stop"])
-            kind = "stop" if recommendation["stop"] else "recommendation"
-            events.publish(session, events.trial_stream(rt.trial_id), kind,
-                           {"step": step_index, "recommendation": recommendation})
+            if not _record_recommendation(session, ctx, recommendation):
+                return  # the step moved on between the read and the write
+            events.publish_core(session, events.trial_stream(rt.trial_id), kind,
+                                {"step": step_index, "recommendation": recommendation})
+        if ctx.condition_id is None:
+            log.error("trial %s step %s has no condition: its recording cannot be stored",
+                      rt.trial_id, step_index)
+            return
+        rt.store = self.recordings.submit(PendingRecording(
+            rt.trial_id, step_index, ctx.condition_id, rt.source, recording,
+            features_to_json(fs, self.config.transient_s)))
 
-    @staticmethod
-    def _measured_step(
-        session: Session, trial_id: int, step_index: int
-    ) -> tuple[Trial | None, TrialStep | None]:
-        """The running trial and its step ``step_index`` if that step still awaits this
-        measurement's recommendation (else ``(trial, None)``)."""
-        trial = session.get(Trial, trial_id)
-        if trial is None or trial.state != "running":
-            return trial, None
-        step = current_step(session, trial_id)
-        if step.index != step_index or step.recommendation is not None:
-            return trial, None
-        return trial, step
+
+_later_step = aliased(TrialStep)
+_RECOMMEND = (
+    update(TrialStep)
+    .where(TrialStep.id == bindparam("b_step"), TrialStep.recommendation.is_(None),
+           exists().where(Trial.id == bindparam("b_trial"), Trial.state == "running"),
+           ~exists().where(_later_step.trial_id == bindparam("b_trial"),
+                           _later_step.index > bindparam("b_index")))
+    .values(recommendation=bindparam("rec"), algorithm_stop=bindparam("stop"))
+)
+_MEASURED = (
+    update(Condition)
+    .where(Condition.id == bindparam("b_condition"))
+    .values(steady_at=func.coalesce(Condition.steady_at, bindparam("now", type_=UTCDateTime)),
+            ended_at=bindparam("now", type_=UTCDateTime))
+)  # both built once: they run on every completed measurement
+
+
+def _record_recommendation(session: Session, ctx: TrialContext, rec: dict[str, Any]) -> bool:
+    """Store ``rec`` on the context's step if that step still awaits it (the trial runs, the
+    step is its latest and has no recommendation); the condition's steady/end times with it.
+    Returns False (nothing written) otherwise."""
+    conn = session.connection()
+    res = conn.execute(_RECOMMEND, {"b_step": ctx.step_id, "b_trial": ctx.trial_id,
+                                    "b_index": ctx.step_index, "rec": rec,
+                                    "stop": bool(rec["stop"])})
+    if res.rowcount != 1:
+        return False
+    if ctx.condition_id is not None:
+        conn.execute(_MEASURED, {"b_condition": ctx.condition_id, "now": utcnow()})
+    return True
 
 
 def settings_dict(values: np.ndarray) -> dict[str, float]:
