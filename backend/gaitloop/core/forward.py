@@ -62,8 +62,8 @@ from typing import Any
 
 import numpy as np
 
-from .control import Recommendation, StepContext, effective_range, feasible_step
-from .forward_adapt import is_visited, revert_target, subject_offsets, visited
+from .control import Recommendation, StepContext
+from .forward_adapt import best_visit, estimate_bounds, revert_target, subject_offsets, visited
 from .forward_model import (
     ForwardBundle,
     ForwardConfig,
@@ -72,10 +72,20 @@ from .forward_model import (
     fit_forward,
     train_forward,
 )
+from .forward_moves import (
+    Candidate,
+    MedianIpg,
+    candidates,
+    mean_reversion_step,
+    pooled_ipg,
+    return_candidate,
+    revert_candidate,
+    target_step,
+)
 from .ipg_model import IpgModel
 from .phases import PHASES
 from .reward import RewardModel
-from .settings import N_SETTINGS, SETTING_KEYS, SETTINGS, as_array, denormalise, normalise
+from .settings import N_SETTINGS, SETTING_KEYS, as_array, denormalise, normalise
 
 __all__ = [
     "ForwardBundle",
@@ -86,10 +96,6 @@ __all__ = [
     "fit_forward",
     "train_forward",
 ]
-
-_SPAN = np.array([s.span for s in SETTINGS])
-_STEP = np.array([s.step for s in SETTINGS])
-
 
 def _boundary(levels: int) -> float:
     return 1.5 if levels == 2 else 2.5
@@ -102,39 +108,6 @@ def _rewards(rewards: Sequence[RewardModel], x48: np.ndarray) -> np.ndarray:
     return np.stack([0.5 * np.einsum("...i,ij,...j->...", x[..., j, :], rm.W, x[..., j, :])
                      + x[..., j, :] @ rm.w + rm.b for j, rm in enumerate(rewards)], axis=-1)
 
-
-Candidate = tuple[int, int, int, np.ndarray]  # (setting index, direction, grid steps, physical (7,))
-
-
-def _candidates(ctx: StepContext, cfg: ForwardConfig, seen: Sequence[np.ndarray] = ()) -> list[Candidate]:
-    """Feasible moves; with ``seen`` (visited settings), moves leading back to them are left out."""
-    current = as_array(ctx.settings)
-    out = []
-    for k, key in enumerate(SETTING_KEYS):
-        if key in ctx.locked:
-            continue
-        for d in (1, -1):
-            u = current.copy()
-            for n in range(1, cfg.max_steps[k] + 1):
-                t = feasible_step(key, d, u, locked=ctx.locked, bounds=ctx.bounds)
-                if t is None:
-                    break
-                u = u.copy()
-                u[k] = t
-                if n >= cfg.min_steps[k] and not is_visited(u, seen):
-                    out.append((k, d, n, u))
-    return out
-
-
-def _revert_candidate(ctx: StepContext, target: np.ndarray) -> Candidate | None:
-    """The single-setting move back to ``target`` when locks and bounds allow it."""
-    current = as_array(ctx.settings)
-    k = int(np.flatnonzero(~np.isclose(current, target, rtol=0, atol=1e-6))[0])
-    lo, hi = effective_range(SETTING_KEYS[k], ctx.bounds)
-    if SETTING_KEYS[k] in ctx.locked or not (lo - 1e-9 <= target[k] <= hi + 1e-9):
-        return None
-    n = round(float(abs(target[k] - current[k]) / _STEP[k]))
-    return (k, 1 if target[k] > current[k] else -1, max(n, 1), target.copy())
 
 
 @dataclass(frozen=True)
@@ -203,69 +176,6 @@ def _decide(
     return cands[i], "step", per_setting
 
 
-class _Median:
-    """The median estimate of several IPG models (``target_bagged``)."""
-
-    def __init__(self, models: Sequence[IpgModel]) -> None:
-        self.models = list(models)
-
-    def predict(self, x48: np.ndarray, s_norm: np.ndarray) -> np.ndarray:
-        return np.median([mdl.predict(x48, s_norm) for mdl in self.models], axis=0)
-
-
-def _pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0, best: int = 0) -> np.ndarray:
-    """Normalised IPG estimate (7,) averaged over the trial's visits with features (the ``last``
-    ones only when > 0)."""
-    visits = [(v.features, v.settings, v.ratings) for v in ctx.history if v.features is not None]
-    visits.append((ctx.features, ctx.settings, ctx.ratings))
-    if best and all(r is not None for _, _, r in visits):  # the best-rated ones (latest on ties)
-        rank = sorted(range(len(visits)), key=lambda i: (int(np.sum(visits[i][2])), i))
-        visits = [visits[i] for i in sorted(rank[-best:])]
-    elif last > 0:
-        visits = visits[-last:]
-    return np.mean([ipg.predict(scale(np.asarray(f, float)).reshape(-1), normalise(as_array(u)))
-                    for f, u, _ in visits], axis=0)
-
-
-def _target_step(est_norm: np.ndarray, current: np.ndarray, cfg: ForwardConfig,
-                 cands: list[Candidate], gains: np.ndarray, mean_norm: np.ndarray | None,
-                 ) -> Candidate | None:
-    """The candidate towards the IPG estimate: the setting with the largest gap in grid steps
-    (> ``target_tol``), as many grid steps as the rounded gap allows; None when within
-    tolerance everywhere (or nothing feasible goes there). ``target_weight`` shrinks the
-    estimate towards the population mean per setting; a candidate whose utility gain is below
-    −``target_veto`` is skipped (the reward models veto it)."""
-    est = np.asarray(est_norm, float)
-    if mean_norm is not None:
-        est = mean_norm + np.asarray(cfg.target_weight, float) * (est - mean_norm)
-    gap = (denormalise(est) - current) / _STEP
-    gain_of = {id(c): g for c, g in zip(cands, gains, strict=True)}
-    for k in np.argsort(-np.abs(gap), kind="stable"):
-        if abs(gap[k]) <= cfg.target_tol:
-            return None
-        d = 1 if gap[k] > 0 else -1
-        ok = [c for c in cands if c[0] == k and c[1] == d
-              and (cfg.target_veto is None or gain_of[id(c)] >= -cfg.target_veto)]
-        if ok:
-            return min(ok, key=lambda c: (abs(c[2] - abs(gap[k])), c[2]))
-    return None
-
-
-def _mean_reversion_step(current: np.ndarray, target: np.ndarray, cands: list[Candidate]) -> Candidate | None:
-    """The feasible candidate of the smallest size that moves the setting with the largest
-    range-normalised gap towards ``target`` (None when every gap is within half a step)."""
-    gap = (target - current) / _SPAN
-    gap[np.abs(target - current) <= 0.5 * _STEP + 1e-9] = 0.0
-    for k in np.argsort(-np.abs(gap), kind="stable"):
-        if gap[k] == 0.0:
-            return None
-        d = 1 if gap[k] > 0 else -1
-        ok = sorted((c for c in cands if c[0] == k and c[1] == d), key=lambda c: c[2])
-        if ok:
-            return ok[0]
-    return None
-
-
 class ForwardRecommender:
     """The forward-sensitivity strategy (``forward``) with ensemble confidence.
 
@@ -292,7 +202,10 @@ class ForwardRecommender:
         if not cfg.adapt or ctx.ratings is None:
             return _Trial()
         target = revert_target(ctx, cfg.revert_drop)
-        revert = None if target is None else _revert_candidate(ctx, target)
+        revert = None if target is None else revert_candidate(ctx, target)
+        if revert is None:
+            best = best_visit(ctx, cfg.return_drop)
+            revert = None if best is None else return_candidate(ctx, cfg, best)
         return _Trial(np.asarray(ctx.ratings) >= 3, revert)
 
     def _one(
@@ -316,7 +229,7 @@ class ForwardRecommender:
         ctx = replace(ctx, locked=frozenset(ctx.locked))
         trial = self._trial(ctx)
         seen = visited(ctx) if trial.done is not None and cfg.no_revisit else []
-        cands = _candidates(ctx, cfg, seen)
+        cands = candidates(ctx, cfg, seen)
         rstar = _boundary(levels)
         r_now, g_main = self._one(rewards, bundle.forward, levels, ctx, x48, cands, trial)
         evals = []
@@ -329,22 +242,28 @@ class ForwardRecommender:
         mean = bundle.meta.get("mean_settings")
         mean_norm = None if mean is None else normalise(np.asarray(mean, float))
 
+        lo, hi = (estimate_bounds(ctx, cfg.correct_drop, cfg.correct_rise) if trial.done is not None
+                  else estimate_bounds(ctx, 0))
+
         def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
             if not cfg.target or ipg is None:
                 return None
-            return _target_step(_pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best), current, cfg, cands,
-                                g, mean_norm)
+            est = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best)
+            strict = np.isfinite(lo) | np.isfinite(hi)
+            if strict.any():
+                est = normalise(np.clip(denormalise(est), lo, hi))
+            return target_step(est, current, cfg, cands, g, mean_norm, strict)
 
         main_ipg = bundle.ipg
         if cfg.target_bagged and main_ipg is not None and bundle.members:
-            main_ipg = _Median([main_ipg] + [mem.ipg for mem in bundle.members if mem.ipg])
-        best, reason, gains = _decide(r_now, g_main, cfg, rstar, cands, trial,
-                                      toward(main_ipg, g_main))
+            main_ipg = MedianIpg([main_ipg] + [mem.ipg for mem in bundle.members if mem.ipg])
+        aim = toward(main_ipg, g_main)
+        best, reason, gains = _decide(r_now, g_main, cfg, rstar, cands, trial, aim)
         target = bundle.meta.get("mean_settings")
         if (best is None and reason == "converged" and trial.done is not None
                 and not np.all(trial.done) and cfg.stuck_fallback == "mean_reversion"
                 and target is not None):
-            best = _mean_reversion_step(current, np.asarray(target, float), cands)
+            best = mean_reversion_step(current, np.asarray(target, float), cands)
         mine = None if best is None else (best[0], best[1])
         confidence = None
         if self.ensemble and evals:
@@ -356,11 +275,14 @@ class ForwardRecommender:
             confidence = float(np.mean([c == mine for c in choices]))
             if (best is not None and best is not trial.revert and confidence < cfg.unsure_below
                     and cfg.unsure_fallback == "mean_reversion" and target is not None):
-                alt = _mean_reversion_step(current, np.asarray(target, float), cands)
+                alt = mean_reversion_step(current, np.asarray(target, float), cands)
                 if alt is not None:
                     best, mine = alt, (alt[0], alt[1])
                     confidence = float(np.mean([c == mine for c in choices]))
         unsure = None if confidence is None else bool(confidence < cfg.unsure_below)
+        if (unsure and best is not None and best is not trial.revert
+                and (cfg.unsure_stop == "all" or (cfg.unsure_stop == "local" and best is not aim))):
+            best, reason = None, "unsure"  # hand the choice to the clinician (stop, with reason)
         common = dict(delta=gains, current=current, predicted_rewards=r_now, strategy=self.name,
                       model_version=m.version, confidence=confidence, unsure=unsure)
         if best is None:

@@ -28,7 +28,8 @@ import numpy as np
 
 from .control import StepContext
 
-__all__ = ["rated_levels", "rating_residuals", "revert_target", "subject_offsets", "visited"]
+__all__ = ["best_visit", "estimate_bounds", "rated_levels", "rating_residuals", "revert_target", "subject_offsets",
+           "visited"]
 
 
 def rated_levels(ratings: np.ndarray, levels: int) -> np.ndarray:
@@ -108,3 +109,50 @@ def revert_target(ctx: StepContext, drop: int) -> np.ndarray | None:
 def is_visited(settings: np.ndarray, seen: Sequence[np.ndarray]) -> bool:
     """True when ``settings`` (7,) equals one of ``seen``."""
     return any(_same(settings, s) for s in seen)
+
+
+def estimate_bounds(ctx: StepContext, drop: int, rise: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Per-setting bounds (lo, hi), physical (7,) each, on the subject's IPG from the trial's
+    own single-setting steps (the ratings-based correction of the IPG estimate).
+
+    A step of setting k from a to b (b > a) after which the ratings sum fell by ≥ ``drop`` says
+    the IPG of k is not above a (hi_k = a; mirrored for b < a); with ``rise`` > 0 a step after
+    which it rose by ≥ ``rise`` says it is at least b (lo_k = b). The latest such step of a
+    setting replaces earlier evidence about it; steps back to settings visited before (reverts)
+    are not evidence. ±inf where nothing was learnt; all ±inf when ``drop`` ≤ 0."""
+    lo, hi = np.full(7, -np.inf), np.full(7, np.inf)
+    if drop <= 0:
+        return lo, hi
+    seq = [(np.asarray(v.settings, float), v.ratings) for v in ctx.history]
+    seq.append((np.asarray(ctx.settings, float), ctx.ratings))
+    for i in range(1, len(seq)):
+        (a, ra), (b, rb) = seq[i - 1], seq[i]
+        if ra is None or rb is None or any(_same(b, s) for s, _ in seq[:i]):
+            continue
+        moved = np.flatnonzero(~np.isclose(a, b, rtol=0, atol=1e-6))
+        if moved.size != 1:
+            continue
+        k = int(moved[0])
+        up = b[k] > a[k]
+        change = int(np.sum(rb)) - int(np.sum(ra))
+        if change <= -drop:
+            lo[k], hi[k] = (-np.inf, a[k]) if up else (a[k], np.inf)
+        elif rise > 0 and change >= rise:
+            lo[k], hi[k] = (b[k], np.inf) if up else (-np.inf, b[k])
+    return lo, hi
+
+
+def best_visit(ctx: StepContext, drop: int) -> np.ndarray | None:
+    """Settings (7,) of the trial's best-rated visit (largest ratings sum, the latest on ties)
+    when the current ratings sum is at least ``drop`` below it; None otherwise, when ``drop`` ≤ 0
+    or without ratings. The strategy then walks back there (one setting per adaptation)."""
+    if drop <= 0 or ctx.ratings is None:
+        return None
+    rated = [(int(np.sum(v.ratings)), np.asarray(v.settings, float)) for v in ctx.history
+             if v.ratings is not None]
+    if not rated:
+        return None
+    top = max(total for total, _ in rated)
+    if top - int(np.sum(ctx.ratings)) < drop:
+        return None
+    return [u for total, u in rated if total == top][-1].copy()

@@ -133,6 +133,19 @@ class ForwardConfig:
     target_weight: tuple[float, ...] = (1.0,) * 7  # shrink the estimate to the population mean
     target_veto: float | None = None  # skip target steps whose utility gain is below −veto
     target_bagged: bool = False  # the median of the main and the members' estimates
+    # ratings-based correction of the IPG estimate (core.forward_adapt.estimate_bounds): a
+    # single-setting step after which the ratings sum fell by ≥ correct_drop bounds the estimate
+    # of that setting by where the step started (0: off); with correct_rise > 0 a rise by ≥ it
+    # bounds it from the other side (the step is accepted)
+    correct_drop: int = 0
+    correct_rise: int = 0
+    # when the ensemble is unsure (confidence < unsure_below) of a proposed step: "none" (propose
+    # it, flagged), "local" (stop with reason "unsure" instead of a local-search step), "all"
+    # (also instead of a step towards the IPG estimate); reverts are always proposed
+    unsure_stop: str = "none"
+    # walk back to the trial's best-rated visit (one setting per adaptation) while the current
+    # ratings sum is ≥ return_drop below the best one (0: off)
+    return_drop: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -15,6 +15,9 @@ from .trials import TrialResult, calibration, oracle_target, seeded_trial, summa
 
 __all__ = ["run_study_trials", "table7"]
 
+_BASELINE_KEYS = ("trials", "apt", "improved", "not_degraded", "improved_gt", "not_degraded_gt", "reached",
+                  "ground_truth")
+
 
 def table7(trials: Sequence[TrialResult], subjects) -> dict:
     """Table VII rows per subject and overall."""
@@ -68,9 +71,7 @@ def run_study_trials(
         if model.forward is None:
             model = train_forward(dataset, model, members=members, seed=seed)
         if tune and train_subjects:
-            from .tuning import tune_forward_held_out  # noqa: PLC0415
-
-            from .tuning import HISTORY_GRID  # noqa: PLC0415
+            from .tuning import HISTORY_GRID, tune_forward_held_out  # noqa: PLC0415
 
             model, tuning = tune_forward_held_out(dataset, model, list(train_subjects)[:tune_subjects],
                                                   seed=seed, cap=cap, grid=HISTORY_GRID)
@@ -103,11 +104,13 @@ def run_study_trials(
         "agreement": main["agreement"],
         "reached": main["reached"],
         "ground_truth": main["ground_truth"],
+        "improved_gt": main["improved_gt"],
+        "not_degraded_gt": main["not_degraded_gt"],
         "baselines": {},
     }
     for name in [n for n in factories if n != recommender]:
         m = summarise(results[name])
-        out["baselines"][name] = {k: m[k] for k in ("trials", "apt", "improved", "not_degraded", "reached", "ground_truth")}
+        out["baselines"][name] = {k: m[k] for k in _BASELINE_KEYS}
     out["settings_chosen"] = {
         name: _setting_counts(tr) for name, tr in results.items()
     }

@@ -30,6 +30,10 @@ from .study import RATED_S, TRANSIENT_S
 from .subjects import Subject
 from .therapist import VirtualTherapist, is_physiological, view_walk
 
+# Ground-truth changes smaller than this count as "unchanged" (index units; the index is a
+# deterministic function of the settings, so only steps that do not matter tie).
+GT_TIE = 1e-6
+
 # A therapist reports an observation to the strategies from 0.8 s_o (it rates a phase below 3 from
 # about D ≈ 1, i.e. before any single fault is obvious).
 OBSERVATION_THRESHOLD = 0.8
@@ -140,15 +144,18 @@ def run_trial(
 
 def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
     """Table VII-style metrics, agreement counts, reached share and ground-truth change."""
-    improved = not_degraded = n_adapt = 0
+    improved = not_degraded = n_adapt = gt_improved = gt_not_degraded = 0
     agree = {"agree": 0, "disagree": 0, "unsure": 0}
     apts = []
     for t in trials:
         sums = [int(s.ratings.sum()) for s in t.steps]
+        gts = [s.ground_truth for s in t.steps]
         for k in range(len(t.steps) - 1):
             n_adapt += 1
             improved += sums[k + 1] > sums[k]
             not_degraded += sums[k + 1] >= sums[k]
+            gt_improved += gts[k + 1] < gts[k] - GT_TIE
+            gt_not_degraded += gts[k + 1] <= gts[k] + GT_TIE
         for s in t.steps:
             if s.response:
                 agree[s.response] += 1
@@ -161,6 +168,10 @@ def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
         "improved": 100.0 * improved / n_adapt if n_adapt else None,
         "not_degraded": 100.0 * not_degraded / n_adapt if n_adapt else None,
         "reached": len(apts) / n if n else None,
+        # the same two shares on the simulator's ground-truth index instead of the ratings sum
+        # (not the paper's definition; reported beside it, docs/recommender.md)
+        "improved_gt": 100.0 * gt_improved / n_adapt if n_adapt else None,
+        "not_degraded_gt": 100.0 * gt_not_degraded / n_adapt if n_adapt else None,
         "agreement": agree,
         "ground_truth": {
             "start": float(np.mean([t.steps[0].ground_truth for t in trials])) if n else None,

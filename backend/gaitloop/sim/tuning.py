@@ -38,6 +38,8 @@ HISTORY_GRID: tuple[Mapping[str, Any], ...] = (
     {"ipg_best": 2},
     {"revert_drop": 2},
     {"target": False},
+    # round 3: walk back to the best-rated visit when the ratings sum is 2 below it
+    {"return_drop": 2},
 )
 
 # The population strategy of the first runs (cf594f4): stop thresholds × what to do when the
@@ -50,6 +52,11 @@ DEFAULT_GRID: tuple[Mapping[str, Any], ...] = (
     {"margin": 0.1, "min_gain": 0.3, "cap": 0.25, "unsure_fallback": "mean_reversion"},
     {"margin": -0.3, "min_gain": 0.05, "cap": 0.25, "unsure_fallback": "mean_reversion"},
 )
+
+
+def _needs_ensemble(cfg: Any) -> bool:
+    """True when a configuration's choices depend on the ensemble's agreement."""
+    return cfg.unsure_fallback != "none" or cfg.unsure_stop != "none"
 
 
 def _tuning_trial(subject: Subject, j: int, scenario, rec, profiles, seed: int, cap: int) -> TrialResult:
@@ -93,7 +100,7 @@ def tune_forward(
     rows = []
     for g in grid:
         cfg = replace(bundle.config, **dict(g))
-        rec = ForwardRecommender(model, cfg, ensemble=cfg.unsure_fallback != "none")
+        rec = ForwardRecommender(model, cfg, ensemble=_needs_ensemble(cfg))
         trials = []
         for j, s in enumerate(subjects):
             for sc in chosen:
@@ -137,7 +144,7 @@ def tune_forward_held_out(
     base = model.forward.config
     if members is None:
         members = len(model.forward.members) if any(
-            dict(g).get("unsure_fallback", base.unsure_fallback) != "none" for g in grid) else 0
+            _needs_ensemble(replace(base, **dict(g))) for g in grid) else 0
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 5150])))
     trials: list[list[Any]] = [[] for _ in grid]
     subjects = list(subjects)
@@ -148,7 +155,7 @@ def tune_forward_held_out(
                               config=base, levels=model.forward.levels)
         for i, g in enumerate(grid):
             cfg = replace(base, **dict(g))
-            rec = ForwardRecommender(inner, cfg, ensemble=cfg.unsure_fallback != "none")
+            rec = ForwardRecommender(inner, cfg, ensemble=_needs_ensemble(cfg))
             for j, s in enumerate(fold, start=f0):
                 for sc in SCENARIOS:
                     trials[i].append(_tuning_trial(s, j, sc, rec, profiles, seed, cap))
