@@ -8,8 +8,6 @@ as :func:`signal_path` of the export condition number.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from gaitloop.core.signals import CHANNEL_UNITS
@@ -31,16 +29,13 @@ def signal_csv(rec_row: Recording) -> str:
     rec = decode_recording(rec_row.channels, rec_row.n_samples, rec_row.sample_rate,
                            rec_row.data, rec_row.sha256)
     names = list(rec_row.channels)
-    buf = io.StringIO()
-    buf.write(";".join(["time", *names]) + "\n")
-    buf.write(";".join([CHANNEL_UNITS.get(n, "1") for n in ["time", *names]]) + "\n")
+    head = (";".join(["time", *names]) + "\n"
+            + ";".join([CHANNEL_UNITS.get(n, "1") for n in ["time", *names]]) + "\n")
     t = (np.arange(rec_row.n_samples) / rec_row.sample_rate).tolist()
-    cols = [["%.6f" % v for v in t]] + [  # noqa: UP031 — %-format is the fast path here
-        ["%.9g" % v for v in rec.channels[n].astype(np.float32).astype(float).tolist()]  # noqa: UP031
-        for n in names]
-    buf.write("\n".join(map(";".join, zip(*cols, strict=True))))
-    buf.write("\n")
-    return buf.getvalue()
+    cols = [rec.channels[n].astype(np.float32).astype(float).tolist() for n in names]
+    # one %-format per row, not per value: ~30 % faster, the same bytes
+    row = ";".join(["%.6f"] + ["%.9g"] * len(names))
+    return head + "\n".join([row % values for values in zip(t, *cols, strict=True)]) + "\n"
 
 
 def read_signal_csv(text: str, rate: float) -> SignalRecording:
