@@ -62,6 +62,8 @@ def _parse(v: str, ftype: str) -> Any:
 def read_csv_table(table: str, text: str) -> list[dict[str, Any]]:
     """Typed rows of one exported table (the inverse of :func:`csv_text`)."""
     types = {f.name: f.type for f in TABLES[table]["fields"]}
+    if len(text) > csv.field_size_limit():  # a model's parameters exceed the 128 KiB default
+        csv.field_size_limit(len(text))
     rd = csv.DictReader(io.StringIO(text))
     missing = [c for c in types if c not in (rd.fieldnames or [])]
     if missing:
