@@ -230,15 +230,21 @@ async function mountSession(root, ctx, sessionId) {
       await sendReliably("POST", `/conditions/${set.condition_id}/ratings`, { ratings: values }, {
         onRetry: () => { saveNote.textContent = "Not saved yet: kept and sent once the connection is back."; },
       });
-      saveNote.textContent = `✓ Saved set ${set.set}: HS ${values.HS} · MS ${values.MS} · TO ${values.TO} · MSW ${values.MSW}`;
-      await refresh();
-      nextBtn.disabled = false;
-      nextBtn.focus();
     } catch (err) {
       saveNote.textContent = "";
       toastError(err, "Ratings not saved");
-    } finally {
       saveBtn.disabled = closed || !pads.complete();
+      return;
+    }
+    // saved: N works from the moment the note says so, also while the list is re-read
+    saveNote.textContent = `✓ Saved set ${set.set}: HS ${values.HS} · MS ${values.MS} · TO ${values.TO} · MSW ${values.MSW}`;
+    saveBtn.disabled = closed || !pads.complete();
+    nextBtn.disabled = false;
+    nextBtn.focus();
+    try {
+      await refresh();
+    } catch (err) {
+      toastError(err, "Saved, but the set list could not be updated");
     }
   }
 
