@@ -97,3 +97,23 @@ def test_ground_truth_shares_are_reported_beside_the_ratings_ones() -> None:
     assert m["improved_gt"] == 100.0 / 3 and m["not_degraded_gt"] == 200.0 / 3
     t.steps[1].ground_truth = 2.5  # now every step lowers or keeps the ground truth
     assert summarise([t])["not_degraded_gt"] == 100.0
+
+
+def test_walk_back_to_the_best_rated_visit_when_clearly_worse(trained) -> None:
+    from gaitloop.core.forward_adapt import best_visit
+
+    study, ds, model = trained
+    a = scenario_settings(study.subjects[0], SCENARIOS[0])
+    b, c = a.copy(), a.copy()
+    b[K] += 3.0
+    c[K] += 3.0
+    c[SETTING_KEYS.index("hip_rom")] += 6.0  # two settings away from a, one from b
+    hist = (Visit(a, np.array([2, 2, 2, 2]), ds.features[0]), Visit(b, np.array([3, 3, 2, 3]), ds.features[1]))
+    ctx = StepContext(features=ds.features[2], settings=c, ratings=np.array([2, 2, 2, 2]), history=hist)
+    assert np.allclose(best_visit(ctx, 2), b)
+    assert best_visit(ctx, 4) is None and best_visit(ctx, 0) is None
+    rec = ForwardRecommender(model, replace(model.forward.config, return_drop=2)).recommend(ctx)
+    # back to b (visited, so only the walk-back may propose it): hip ROM −6 in one adaptation
+    assert not rec.stop and rec.setting == "hip_rom" and rec.direction == -1 and np.allclose(rec.proposed, b)
+    off = ForwardRecommender(model, replace(model.forward.config, return_drop=0)).recommend(ctx)
+    assert off.stop or not np.allclose(off.proposed, b)
