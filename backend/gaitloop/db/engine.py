@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sqlite3
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,14 +15,17 @@ from sqlalchemy.orm import Session, sessionmaker
 
 __all__ = [
     "READ_ONLY_OPTION",
+    "URGENT_OPTION",
     "make_engine",
     "make_session_factory",
     "mark_read_only",
+    "mark_urgent",
     "read_only",
     "sqlite_path",
 ]
 
 READ_ONLY_OPTION = "gaitloop_read_only"
+URGENT_OPTION = "gaitloop_urgent_write"
 
 
 def sqlite_path(url: str) -> Path | None:
@@ -51,8 +55,11 @@ def make_engine(url: str, **kwargs: object) -> Engine:
             path.parent.mkdir(parents=True, exist_ok=True)
         connect_args = {"check_same_thread": False, "timeout": 30}
         if path is not None:
-            kwargs.setdefault("pool_size", 10)
-            kwargs.setdefault("max_overflow", 40)
+            # enough kept open for every request thread (40) and the engine's: connections
+            # beyond the pool were closed at checkin and reopened (with their PRAGMAs) on the
+            # next burst of device chunks, twice a second under 50 live trials
+            kwargs.setdefault("pool_size", 50)
+            kwargs.setdefault("max_overflow", 20)
         engine = create_engine(u, connect_args=connect_args, **kwargs)
 
         @event.listens_for(engine, "connect")
@@ -69,12 +76,13 @@ def make_engine(url: str, **kwargs: object) -> Engine:
 
         @event.listens_for(engine, "begin")
         def _on_begin(conn):  # type: ignore[no-untyped-def]
-            ro = bool(conn.get_execution_options().get(READ_ONLY_OPTION))
+            options = conn.get_execution_options()
+            ro = bool(options.get(READ_ONLY_OPTION))
             if conn.info.get(READ_ONLY_OPTION, False) != ro:  # per pooled connection
                 conn.exec_driver_sql(f"PRAGMA query_only={int(ro)}")  # a write fails loudly
                 conn.info[READ_ONLY_OPTION] = ro
             if not ro:
-                writers.enter(conn.info)
+                writers.enter(conn.info, urgent=bool(options.get(URGENT_OPTION)))
             try:
                 conn.exec_driver_sql(f"BEGIN {'DEFERRED' if ro else 'IMMEDIATE'}")
             except BaseException:
@@ -114,26 +122,56 @@ class _WriterQueue:
     latency grows to seconds. On the mutex a waiter is woken the moment the writer before it
     gives its connection back. (Writers in other processes still meet at SQLite's lock.)
     The mutex is held from BEGIN to the COMMIT/ROLLBACK (or until the connection returns to the
-    pool or is invalidated, whichever comes first); a plain lock, since a request's transaction
-    is committed on the event loop, not the thread that began it.
+    pool or is invalidated, whichever comes first); it is not tied to a thread, since a request's
+    transaction is committed on the event loop, not the thread that began it.
+
+    Urgent writers (sessions marked with :func:`mark_urgent`: the trial engine's short
+    recommendation write) take the next turn before the others waiting; a request's write
+    transaction spans its thread hops, so under 50 live trials dozens of them queue at once
+    and a recommendation behind all of them waited seconds.
     """
 
     KEY = "gaitloop_writer"
 
     def __init__(self, timeout_s: float = 30.0) -> None:
         self._lock = threading.Lock()
+        self._turn = (threading.Condition(self._lock), threading.Condition(self._lock))
+        self._waiting = [0, 0]  # urgent, other
+        self._held = False
         self._timeout_s = timeout_s
 
-    def enter(self, info: dict) -> None:  # type: ignore[type-arg]
+    def enter(self, info: dict, urgent: bool = False) -> None:  # type: ignore[type-arg]
         if info.get(self.KEY):
             return  # this connection already holds it (a second transaction before checkin)
-        if not self._lock.acquire(timeout=self._timeout_s):
-            raise sqlite3.OperationalError("database is locked (writer queue timeout)")
+        level = 0 if urgent else 1
+        deadline = time.monotonic() + self._timeout_s
+        with self._lock:
+            self._waiting[level] += 1
+            try:
+                while self._held or (level == 1 and self._waiting[0]):
+                    left = deadline - time.monotonic()
+                    if left <= 0 or not self._turn[level].wait(left):
+                        if not self._held:
+                            self._wake_next()  # pass on a turn this waiter was given
+                        raise sqlite3.OperationalError(
+                            "database is locked (writer queue timeout)")
+                self._held = True
+            finally:
+                self._waiting[level] -= 1
         info[self.KEY] = True
 
     def leave(self, info: dict) -> None:  # type: ignore[type-arg]
         if info.pop(self.KEY, False):
-            self._lock.release()
+            with self._lock:
+                self._held = False
+                self._wake_next()
+
+    def _wake_next(self) -> None:
+        """Wake one waiter, urgent ones first (call with the lock held)."""
+        if self._waiting[0]:
+            self._turn[0].notify()
+        elif self._waiting[1]:
+            self._turn[1].notify()
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:
@@ -156,6 +194,17 @@ def mark_read_only(session: Session) -> Session:
     if isinstance(bind, Engine) and bind.dialect.name == "postgresql":
         options["isolation_level"] = "AUTOCOMMIT"
     session.connection(execution_options=options)
+    return session
+
+
+def mark_urgent(session: Session) -> Session:
+    """Make ``session``'s next transaction an urgent write: on SQLite it takes the next turn in
+    the process's writer queue before the writers already waiting (keep such transactions
+    short: the trial engine's recommendation write). Elsewhere it changes nothing.
+    Must be called before the session's first statement."""
+    bind = session.get_bind()
+    if isinstance(bind, Engine) and bind.dialect.name == "sqlite":
+        session.connection(execution_options={URGENT_OPTION: True})
     return session
 
 

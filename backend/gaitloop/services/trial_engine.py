@@ -18,21 +18,24 @@ buffer lives in memory; see docs/architecture.md.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
 from sqlalchemy import bindparam, exists, func, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
-from gaitloop.core.features import extract_features
+from gaitloop.core.features import FeatureSet, extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import Recording, RecordingError, plot_payload
 from gaitloop.db.base import UTCDateTime, utcnow
-from gaitloop.db.engine import read_only
+from gaitloop.db.engine import mark_urgent, read_only
 from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialStep
 from gaitloop.services import events
 from gaitloop.services.feature_store import features_to_json
@@ -58,6 +61,9 @@ class EngineConfig:
     measure_s: float = 30.0  # steady walking used for the features (≈ 15–20 strides)
     plot_hz: float = 25.0
     min_cycles: int = 5
+    # processes that compute features beside the app's interpreter (0: on the engine threads)
+    feature_processes: int = field(
+        default_factory=lambda: int(os.environ.get("GAITLOOP_FEATURE_PROCESSES", "0")))
 
 
 @dataclass
@@ -99,6 +105,9 @@ class TrialEngine:
         self._completions = ThreadPoolExecutor(COMPLETION_WORKERS,
                                                thread_name_prefix="gaitloop-measure")
         self.recordings = RecordingWriter(factory)
+        self._features = (ProcessPoolExecutor(self.config.feature_processes,
+                                              mp_context=get_context("spawn"))
+                          if self.config.feature_processes > 0 else None)
         self._report_lost()  # what an earlier run committed but never stored (one query)
 
     # --- lifecycle ------------------------------------------------------------------------
@@ -156,6 +165,8 @@ class TrialEngine:
             self.stop(trial_id)
         self._completions.shutdown(wait=True)
         self.recordings.close()  # stores what is queued
+        if self._features is not None:
+            self._features.shutdown(wait=True)
 
     def _report_lost(self) -> None:
         try:
@@ -266,7 +277,7 @@ class TrialEngine:
             # earlier steps' features, and a trial's stores stay in order)
             wait([previous], timeout=30.0)
         try:
-            fs = extract_features(recording, skip_s=self.config.transient_s)  # validates
+            fs = self._extract(recording)
         except RecordingError as exc:
             log.warning("trial %s step %s: unusable measurement (%s); measuring again",
                         rt.trial_id, step_index, exc)
@@ -284,6 +295,7 @@ class TrialEngine:
             recommendation = recommend(session, ctx, fs.mean_legs())
         kind = "stop" if recommendation["stop"] else "recommendation"
         with self.factory.begin() as session:
+            mark_urgent(session)  # SQLite: ahead of the request writes waiting for the lock
             if not _record_recommendation(session, ctx, recommendation):
                 return  # the step moved on between the read and the write
             events.publish_core(session, events.trial_stream(rt.trial_id), kind,
@@ -295,6 +307,17 @@ class TrialEngine:
         rt.store = self.recordings.submit(PendingRecording(
             rt.trial_id, step_index, ctx.condition_id, rt.source, recording,
             features_to_json(fs, self.config.transient_s)))
+
+    def _extract(self, recording: Recording) -> FeatureSet:
+        """extract_features (it validates), in the feature process if there is one."""
+        if self._features is not None:
+            try:
+                return self._features.submit(extract_features, recording,
+                                             self.config.transient_s).result()
+            except BrokenProcessPool:
+                log.exception("the feature process died; computing features in-process")
+                self._features = None
+        return extract_features(recording, skip_s=self.config.transient_s)
 
 
 _later_step = aliased(TrialStep)
