@@ -39,7 +39,7 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
 
     # the recommendation is pushed (no reload) and marked in the settings table
     rec = page.get_by_test_id("rec-text")
-    expect(rec).to_have_text(re.compile(r"^\S.* → .*|^Stop: physiological gait reached$"),
+    expect(rec).to_have_text(re.compile(r"^\S.* → .*|^Stop: .+$"),
                              timeout=REC_TIMEOUT)
     expect(page.get_by_test_id("live-pill")).to_have_text("live")
     # the 3D viewer of this trial is embedded (its URL comes from GET /trials/{id}/viewer)
@@ -152,3 +152,34 @@ def test_a_trial_fetched_late_does_not_undo_what_the_stream_delivered(app_server
     changed = out["changed"]
     assert [s["response"] for s in changed["steps"]] == ["unsure", "disagree"]
     assert changed["state"] == "finished"
+
+
+def test_a_stop_says_why_the_strategy_stopped(app_server, page) -> None:  # type: ignore[no-untyped-def]
+    """The card's stop text follows ``Recommendation.reason`` (core.control): only a converged
+    stop claims a physiological gait."""
+    sign_in(page, app_server, "clinician")
+    shown = page.evaluate("""async () => {
+      const { loadMeta } = await import('/js/meta.js');
+      const { recCard } = await import('/js/components/rec-card.js');
+      const meta = await loadMeta();
+      const noop = () => {};
+      const card = recCard(meta, { onAnswer: noop, onApply: noop, onApplyOther: noop, onPhysiological: noop });
+      document.body.append(card.el);
+      const out = {};
+      for (const reason of ['converged', 'blocked', 'unsure', undefined]) {
+        const rec = { stop: true, setting: null, reason, strategy: 'forward', model_version: 1,
+                      predicted_rewards: { HS: 0.1, MS: 0.2, TO: 0.3, MSW: 0.4 } };
+        card.update({ state: 'running', current_settings: {}, subject: {},
+                      steps: [{ index: 3, recommendation: rec }] }, {});
+        const text = card.el.querySelector('[data-testid="rec-text"]');
+        out[String(reason)] = [text.textContent, text.dataset.reason];
+      }
+      card.el.remove();
+      return out;
+    }""")
+    assert shown == {
+        "converged": ["Stop: physiological gait reached", "converged"],
+        "blocked": ["Stop: no allowed change left", "blocked"],
+        "unsure": ["Stop: the models disagree", "unsure"],
+        "undefined": ["Stop: physiological gait reached", "converged"],  # records before `reason`
+    }

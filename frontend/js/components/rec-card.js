@@ -7,6 +7,13 @@ import { arrow, fmtValue, specOf } from "../meta.js";
 import { settingsEditor } from "./settings-editor.js";
 import { ANSWER } from "./timeline.js";
 
+// Why the strategy stopped (Recommendation.reason in gaitloop.core.control) → what the clinician reads.
+const STOP_TEXT = {
+  converged: ["Stop: physiological gait reached", "The algorithm predicts no further improvement. Confirm with ✓, or apply a different change."],
+  blocked: ["Stop: no allowed change left", "The change the model wants is outside the device range, the subject's safety bounds or a locked setting. Check the bounds, or apply a different change."],
+  unsure: ["Stop: the models disagree", "No change has enough agreement among the ensemble members to be proposed. Choose a change yourself, or rate the gait again."],
+};
+
 export function recCard(meta, handlers) {
   const title = h("h2", { id: "rec-title" }, "Recommendation");
   const body = h("div.rec-body", { "aria-live": "polite", "data-testid": "rec-body" });
@@ -85,8 +92,9 @@ export function recCard(meta, handlers) {
     if (rec.stop || !rec.setting) {
       applyBtn.disabled = true;
       applyBtn.textContent = "Nothing to apply";
-      body.replaceChildren(h("p.rec-stop", { "data-testid": "rec-text" }, "Stop: physiological gait reached"),
-        h("p.muted", "The algorithm predicts no further improvement. Confirm with ✓, or apply a different change."), rewards,
+      const [title, detail] = STOP_TEXT[rec.reason] || STOP_TEXT.converged;
+      body.replaceChildren(h("p.rec-stop", { "data-testid": "rec-text", dataset: { reason: rec.reason || "converged" } }, title),
+        h("p.muted", detail), rewards,
         h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
       return;
     }
