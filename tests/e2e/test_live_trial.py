@@ -8,6 +8,8 @@ the database; reconnecting with Last-Event-ID replays exactly what was missed.
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import httpx
 import sqlalchemy as sa
 
@@ -84,8 +86,8 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
     assert all(s[1] == "agree" and s[2] == 9 and s[6] == 1 for s in measured)
     # Table VII for this trial from the database: improved / not degraded over adaptations
     sums = [s[2] for s in measured]
-    improved = sum(b > a for a, b in zip(sums, sums[1:]))
-    not_degraded = sum(b >= a for a, b in zip(sums, sums[1:]))
+    improved = sum(b > a for a, b in pairwise(sums))
+    not_degraded = sum(b >= a for a, b in pairwise(sums))
     assert (improved, not_degraded) == (0, len(sums) - 1)
     assert audits.count("trial.response") == len(measured)  # the retry wrote nothing
     assert audits[0] == "trial.start" and audits[-1] == "trial.finish"

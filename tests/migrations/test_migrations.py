@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import inspect
 
-from gaitloop.db import Base, make_engine, migrate
 import gaitloop.db.models  # noqa: F401
+from gaitloop.db import Base, make_engine, migrate
 
 EXPECTED_TABLES = {
     "users", "auth_sessions", "service_tokens", "subjects", "sessions", "conditions",
@@ -58,8 +58,8 @@ def test_downgrade_to_base_removes_everything(blank_database_url: str) -> None:
 
 
 def test_revisions_are_date_named() -> None:
-    from pathlib import Path
     import re
+    from pathlib import Path
 
     versions = Path(migrate.__file__).resolve().parents[3] / "migrations" / "versions"
     files = [p.name for p in versions.glob("*.py")]

@@ -21,7 +21,7 @@ import pytest
 import sqlalchemy as sa
 from sqlalchemy import text
 
-from gaitloop.db import make_engine, migrate
+from gaitloop.db import make_engine
 from tests.conftest import LiveServer, signed_in
 from tests.sse_client import collect_until
 

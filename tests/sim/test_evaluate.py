@@ -42,9 +42,8 @@ def test_issue_shape_and_mean_reversion_beside_table5(result) -> None:
 
 
 def test_cli_evaluate_json(tmp_path) -> None:
-    from typer.testing import CliRunner
-
     import typer
+    from typer.testing import CliRunner
 
     from gaitloop.cli.sim import register
     from gaitloop.services.tidy import write_tidy

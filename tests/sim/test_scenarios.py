@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from gaitloop.sim.observables import OBSERVABLES, observe
-from gaitloop.sim.protocols import SCENARIOS, TABLE_VIII, data_collection_protocol, scenario_settings
+from gaitloop.sim.protocols import (
+    SCENARIOS,
+    TABLE_VIII,
+    data_collection_protocol,
+    scenario_settings,
+)
 from gaitloop.sim.subjects import sample_subjects
 
 NAMES = list(OBSERVABLES)

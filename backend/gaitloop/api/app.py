@@ -13,7 +13,6 @@ from fastapi.staticfiles import StaticFiles
 from gaitloop import __version__
 from gaitloop.api.errors import install_error_handlers
 from gaitloop.api.routes import auth as auth_routes
-from gaitloop.api.routes import session_device
 from gaitloop.api.routes import (
     devices,
     health,
@@ -21,6 +20,7 @@ from gaitloop.api.routes import (
     meta,
     ratings,
     recordings,
+    session_device,
     sessions,
     study,
     subjects,
@@ -32,7 +32,7 @@ from gaitloop.api.routes import (
 from gaitloop.config import AppSettings, get_settings
 from gaitloop.db.engine import make_engine, make_session_factory
 
-__all__ = ["create_app", "FRONTEND_DIR"]
+__all__ = ["FRONTEND_DIR", "create_app"]
 
 FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
 API_PREFIX = "/api/v1"

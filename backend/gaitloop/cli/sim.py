@@ -16,7 +16,7 @@ simulate_app = typer.Typer(name="simulate", help="Simulated studies and closed-l
 
 
 def _bar(total: int, desc: str, enabled: bool):
-    from tqdm import tqdm  # noqa: PLC0415
+    from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, disable=not enabled, unit="subject")
 
@@ -41,8 +41,8 @@ def simulate_study_cmd(
     as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Simulate the paper's data collection (Table VIII) and write it as tidy CSV tables."""
-    from gaitloop.services.tidy import write_tidy  # noqa: PLC0415
-    from gaitloop.sim.study import simulate_study, study_tables  # noqa: PLC0415
+    from gaitloop.services.tidy import write_tidy
+    from gaitloop.sim.study import simulate_study, study_tables
 
     with _bar(subjects, "subjects", not as_json) as bar:
         study = simulate_study(subjects, seed, raters, lambda i, n: bar.update(1), keep_recordings=raw,
@@ -54,8 +54,8 @@ def simulate_study_cmd(
 
 
 def _load_dataset(data: Path):
-    from gaitloop.core.dataset import Dataset  # noqa: PLC0415 — issue 3
-    from gaitloop.services.tidy import read_tidy, tidy_arrays  # noqa: PLC0415
+    from gaitloop.core.dataset import Dataset
+    from gaitloop.services.tidy import read_tidy, tidy_arrays
 
     a = tidy_arrays(read_tidy(data))
     return Dataset(features=a["features"], settings=a["settings"], ratings=a["ratings"],
@@ -71,7 +71,7 @@ def evaluate_cmd(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Tables III, IV, V (paper §V) by repeated 80/20 splits, plus Table V of mean reversion."""
-    from gaitloop.sim.evaluation import evaluate_study  # noqa: PLC0415
+    from gaitloop.sim.evaluation import evaluate_study
 
     dataset = _load_dataset(data)
     with _bar(splits, "splits", not as_json) as bar:
@@ -104,7 +104,7 @@ def simulate_trials_cmd(
 ) -> None:
     """Train on DATA, then run closed-loop trials (paper §VI) for the chosen strategy and every
     baseline on the same unseen virtual subjects and scenarios."""
-    from gaitloop.sim.closed_loop import run_study_trials  # noqa: PLC0415
+    from gaitloop.sim.closed_loop import run_study_trials
 
     dataset = _load_dataset(data)
     nums = _parse_scenarios(scenarios)
@@ -119,8 +119,8 @@ def simulate_trials_cmd(
 def _training_subjects(data: Path):
     """The simulated study's own virtual subjects (for tuning), or None when DATA is not a
     simulated study whose subjects can be regenerated from its seed."""
-    from gaitloop.services.tidy import read_tidy  # noqa: PLC0415
-    from gaitloop.sim.tuning import training_subjects  # noqa: PLC0415
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.tuning import training_subjects
 
     tables = read_tidy(data)
     seed = tables.metadata.get("seed")
@@ -138,4 +138,4 @@ def register(app: typer.Typer) -> None:
     app.command("evaluate")(evaluate_cmd)
 
 
-__all__ = ["simulate_app", "register", "evaluate_cmd"]
+__all__ = ["evaluate_cmd", "register", "simulate_app"]

@@ -283,8 +283,9 @@ class ForwardRecommender:
         if (unsure and best is not None and best is not trial.revert
                 and (cfg.unsure_stop == "all" or (cfg.unsure_stop == "local" and best is not aim))):
             best, reason = None, "unsure"  # hand the choice to the clinician (stop, with reason)
-        common = dict(delta=gains, current=current, predicted_rewards=r_now, strategy=self.name,
-                      model_version=m.version, confidence=confidence, unsure=unsure)
+        common = {"delta": gains, "current": current, "predicted_rewards": r_now,
+                  "strategy": self.name, "model_version": m.version, "confidence": confidence,
+                  "unsure": unsure}
         if best is None:
             return Recommendation(None, 0, True, proposed=current.copy(),
                                   reason="blocked" if reason == "step" else reason, **common)

@@ -107,8 +107,7 @@ class Progress:
         now = time.monotonic()
         if now - self._last < self.min_interval_s and fraction < 1.0:
             return
-        if fraction < self._last_fraction:
-            fraction = self._last_fraction  # progress never goes backwards
+        fraction = max(fraction, self._last_fraction)  # progress never goes backwards
         self._last, self._last_fraction = now, fraction
         with self.factory.begin() as session:
             job = session.get(Job, self.job_id)
@@ -148,7 +147,7 @@ def execute(factory: sessionmaker[Session], job_id: int) -> str:
             assert job is not None
             session.expunge(job)
         result = _handler(kind)(factory, job, progress)
-    except Exception as exc:  # the job fails, the service does not
+    except Exception as exc:  # noqa: BLE001 — the job fails, the service does not
         log.error("job %s (%s) failed: %s", job_id, kind, exc)
         detail = f"{type(exc).__name__}: {exc}"
         with factory.begin() as session:

@@ -58,20 +58,20 @@ def run_study_trials(
     subjects), and ``paper``
     joins the baselines. ``model`` skips training.
     """
-    from gaitloop.core.control import MeanReversionRecommender, PaperRecommender, RandomRecommender  # noqa: PLC0415
-    from gaitloop.core.model import Hyperparameters, train_model  # noqa: PLC0415
+    from gaitloop.core.control import MeanReversionRecommender, PaperRecommender, RandomRecommender
+    from gaitloop.core.model import Hyperparameters, train_model
 
     if recommender not in ("paper", "forward"):
         raise ValueError(f"unknown recommender {recommender!r} (paper, forward)")
     model = model or train_model(dataset, Hyperparameters())
     tuning = None
     if recommender == "forward":
-        from gaitloop.core.forward import ForwardRecommender, train_forward  # noqa: PLC0415
+        from gaitloop.core.forward import ForwardRecommender, train_forward
 
         if model.forward is None:
             model = train_forward(dataset, model, members=members, seed=seed)
         if tune and train_subjects:
-            from .tuning import HISTORY_GRID, tune_forward_held_out  # noqa: PLC0415
+            from .tuning import HISTORY_GRID, tune_forward_held_out
 
             model, tuning = tune_forward_held_out(dataset, model, list(train_subjects)[:tune_subjects],
                                                   seed=seed, cap=cap, grid=HISTORY_GRID)

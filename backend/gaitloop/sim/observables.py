@@ -18,7 +18,6 @@ from functools import lru_cache
 
 import numpy as np
 
-
 from .physiology import (
     C_GRID,
     IDX,
@@ -34,15 +33,15 @@ from .physiology import (
 from .subjects import G, Subject
 
 __all__ = [
-    "OBSERVABLES",
-    "SCALES",
-    "PHASE_WEIGHTS",
-    "Observables",
-    "observe",
-    "OBSERVATIONS",
-    "observations",
-    "observation_strengths",
     "K_HARNESS",
+    "OBSERVABLES",
+    "OBSERVATIONS",
+    "PHASE_WEIGHTS",
+    "SCALES",
+    "Observables",
+    "observation_strengths",
+    "observations",
+    "observe",
 ]
 
 K_HARNESS = 15000.0  # N/m, vertical stiffness of harness + BWS system (notes §6.2, PROP)
@@ -128,7 +127,7 @@ def _swing_geometry(subject: Subject, u: np.ndarray) -> tuple[np.ndarray, np.nda
     """Toe and heel heights (m, before calibration) of the swing leg over C_GRID, relative to
     the stance leg (pelvis carried by the longer, loaded leg) including the BWS pelvis lift."""
     hip, knee = reference_curves(u, subject, C_GRID)
-    x, vert = leg_geometry(subject, hip, knee)
+    _x, vert = leg_geometry(subject, hip, knee)
     vert_other = np.roll(vert, len(C_GRID) // 2)  # contralateral leg, half a cycle away
     lift = (u[IDX["bws"]] - subject.bws_frac_pref * subject.mass_kg) * G / K_HARNESS
     rel = vert_other - vert + lift

@@ -92,7 +92,7 @@ def tune_forward(
     cap: int = 20,
 ) -> tuple[Any, list[dict[str, Any]]]:
     """(model with the best configuration stored in its forward bundle, grid results)."""
-    from gaitloop.core.forward import ForwardRecommender  # noqa: PLC0415
+    from gaitloop.core.forward import ForwardRecommender
 
     bundle = model.forward
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 5150])))
@@ -137,8 +137,8 @@ def tune_forward_held_out(
     see reward and IPG models that already fit these subjects, so the per-subject adaptation
     (``core.forward_adapt``) and the IPG estimate would look better or worse than on new people.
     """
-    from gaitloop.core.forward import ForwardRecommender, train_forward  # noqa: PLC0415
-    from gaitloop.core.model import train_model  # noqa: PLC0415
+    from gaitloop.core.forward import ForwardRecommender, train_forward
+    from gaitloop.core.model import train_model
 
     grid = DEFAULT_GRID if grid is None else grid
     base = model.forward.config
