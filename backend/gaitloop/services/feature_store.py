@@ -20,7 +20,7 @@ from gaitloop.core.features import FEATURE_NAMES, FeatureSet
 from gaitloop.core.phases import PHASES
 from gaitloop.core.signals import SIDES
 
-__all__ = ["features_to_json", "mean_matrix", "leg_matrix"]
+__all__ = ["features_to_json", "leg_matrix", "mean_matrix"]
 
 
 def _matrix_to_dict(m: np.ndarray) -> dict[str, dict[str, float]]:

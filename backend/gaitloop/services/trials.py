@@ -32,17 +32,17 @@ from gaitloop.db.models import (
 from gaitloop.services import audit, events
 
 __all__ = [
-    "TrialError",
     "STRATEGIES",
-    "start_trial",
-    "trial_state",
-    "respond",
+    "TrialError",
     "apply_change",
-    "rate_step",
-    "mark_physiological",
-    "finish_trial",
     "current_step",
+    "finish_trial",
+    "mark_physiological",
+    "rate_step",
+    "respond",
+    "start_trial",
     "step_by_index",
+    "trial_state",
 ]
 
 STRATEGIES = ("paper", "forward", "mean_reversion", "random")

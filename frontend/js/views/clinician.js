@@ -16,7 +16,7 @@ import { subjectForm } from "../components/subject-form.js";
 import { timeline } from "../components/timeline.js";
 
 const TRIAL_EVENTS = ["state", "trial_started", "recommendation", "stop", "response_logged", "settings_applied",
-  "ratings_logged", "physiological", "trial_finished", "measurement_failed", "measurement", "device_settings"];
+  "ratings_logged", "physiological", "trial_finished", "measurement_failed", "recording_failed", "measurement", "device_settings"];
 
 export async function mount(root, ctx, params) {
   if (params[0]) return mountTrial(root, ctx, Number(params[0]));
@@ -214,6 +214,9 @@ async function mountTrial(root, ctx, trialId) {
       Object.assign(trial, { state: d.state, outcome: d.outcome });
     } else if (kind === "measurement_failed") {
       toast(`Measurement at step ${d.step} was unusable (${d.reason}); measuring again.`, "error");
+    } else if (kind === "recording_failed") {
+      toast(`The signals of step ${d.step} could not be stored (${d.reason}). Its recommendation stands; the study data has no recording for this step.`, "error");
+      return undefined;
     } else {
       return undefined;
     }
