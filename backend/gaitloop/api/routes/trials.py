@@ -18,6 +18,7 @@ from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import StudySession, Subject, Trial
 from gaitloop.services import events
 from gaitloop.services import trials as svc
+from gaitloop.services.trial_view import trial_state
 
 router = APIRouter(prefix="/trials", tags=["trials"])
 _run = require_roles("clinician")
@@ -63,7 +64,7 @@ def start(body: TrialIn, request: Request, db: Session = Depends(get_db, scope="
     trial_id = trial.id
     if trial.device == "virtual":
         on_commit(db, lambda: engine.start_virtual(trial_id))
-    return svc.trial_state(db, trial.id)
+    return trial_state(db, trial.id)
 
 
 @router.get("", summary="Trials, newest first")
@@ -84,7 +85,7 @@ def list_trials(db: Session = Depends(get_db, scope="function"), _: Principal = 
 def get_trial(trial_id: int, db: Session = Depends(get_db, scope="function"),
               _: Principal = Depends(_read)) -> dict[str, Any]:
     try:
-        return svc.trial_state(db, trial_id)
+        return trial_state(db, trial_id)
     except svc.TrialError as exc:
         raise _err(exc) from None
 
@@ -96,7 +97,7 @@ def trial_events(trial_id: int, request: Request, db: Session = Depends(get_db, 
     if db.get(Trial, trial_id) is None:
         raise APIError(404, "not_found", f"trial {trial_id} not found")
     return event_stream_response(request, events.trial_stream(trial_id),
-                                 lambda s: svc.trial_state(s, trial_id), request_session=db)
+                                 lambda s: trial_state(s, trial_id), request_session=db)
 
 
 @router.post("/{trial_id}/steps/{index}/response",
@@ -121,7 +122,7 @@ def apply(trial_id: int, index: int, body: ApplyIn | None = None,
         svc.apply_change(db, who, trial_id, index, body.settings if body else None)
     except svc.TrialError as exc:
         raise _err(exc) from None
-    return svc.trial_state(db, trial_id)
+    return trial_state(db, trial_id)
 
 
 @router.post("/{trial_id}/steps/{index}/ratings",
@@ -154,4 +155,4 @@ def finish(trial_id: int, request: Request, db: Session = Depends(get_db, scope=
         raise _err(exc) from None
     engine = request.app.state.trial_engine
     on_commit(db, lambda: engine.stop(trial_id))
-    return svc.trial_state(db, trial_id)
+    return trial_state(db, trial_id)
