@@ -34,6 +34,7 @@ from gaitloop.db.models import (
     TrialStep,
 )
 from gaitloop.services.feature_store import mean_matrix
+from gaitloop.services.subjects import parse_bounds
 
 # strategies that read the trial's ratings and earlier visits (StepContext.ratings / history)
 HISTORY_STRATEGIES = frozenset({"forward"})
@@ -83,18 +84,7 @@ def recommender_for(row: ModelVersion, strategy: str, seed: int = 0) -> Recommen
 
 
 def _bounds(subject: Subject) -> dict[str, tuple[float, float]] | None:
-    return _bounds_of(subject.safety_bounds)
-
-
-def _bounds_of(stored: dict[str, Any] | None) -> dict[str, tuple[float, float]] | None:
-    """Stored safety bounds (``{key: {lo, hi}}`` or ``{key: [lo, hi]}``) as tuples."""
-    if not stored:
-        return None
-    out = {}
-    for k, b in stored.items():
-        out[k] = (float(b["lo"]), float(b["hi"])) if isinstance(b, dict) else (float(b[0]),
-                                                                               float(b[1]))
-    return out
+    return parse_bounds(subject.safety_bounds) or None
 
 
 def json_safe(value: Any) -> Any:
@@ -227,7 +217,7 @@ def recommend(session: Session, ctx: TrialContext, features: np.ndarray) -> dict
     model = _model_info(session, ctx.model_id)
     ratings, history = (_history(session, ctx) if ctx.strategy in HISTORY_STRATEGIES
                         else (None, ()))
-    bounds = _bounds_of(ctx.safety_bounds)
+    bounds = parse_bounds(ctx.safety_bounds) or None
     rec = recommender_for(model, ctx.strategy,  # type: ignore[arg-type]
                           seed=ctx.trial_id * 1000 + ctx.step_index).recommend(
         StepContext(

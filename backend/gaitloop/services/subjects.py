@@ -29,6 +29,7 @@ __all__ = [
     "check_code",
     "create_subject",
     "list_subjects",
+    "parse_bounds",
     "subject_snapshot",
     "update_subject",
 ]
@@ -111,9 +112,19 @@ def check_bounds(bounds: Mapping[str, Any]) -> dict[str, list[float]]:
     return out
 
 
+def parse_bounds(stored: Mapping[str, Any] | None) -> dict[str, tuple[float, float]]:
+    """Stored safety bounds (``{key: [lo, hi]}``, or ``{key: {lo, hi}}``) as ``{key: (lo, hi)}``
+    for ``core.settings.validate`` and the strategies."""
+    out: dict[str, tuple[float, float]] = {}
+    for key, b in (stored or {}).items():
+        out[key] = (float(b["lo"]), float(b["hi"])) if isinstance(b, dict) else (float(b[0]),
+                                                                                 float(b[1]))
+    return out
+
+
 def bounds_of(subject: Subject) -> dict[str, tuple[float, float]]:
-    """A subject's safety bounds as ``{key: (lo, hi)}`` for ``core.settings.validate``."""
-    return {k: (float(v[0]), float(v[1])) for k, v in (subject.safety_bounds or {}).items()}
+    """A subject's safety bounds as ``{key: (lo, hi)}`` (see :func:`parse_bounds`)."""
+    return parse_bounds(subject.safety_bounds)
 
 
 def check_ipg(values: Mapping[str, Any], bounds: Mapping[str, tuple[float, float]]) -> dict[str, float]:

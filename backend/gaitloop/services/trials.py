@@ -29,6 +29,7 @@ from gaitloop.db.models import (
     TrialStep,
 )
 from gaitloop.services import audit, events
+from gaitloop.services.subjects import bounds_of
 
 __all__ = [
     "STRATEGIES",
@@ -66,19 +67,9 @@ class StartRequest:
     model_id: int | None = None
 
 
-def _bounds(subject: Subject) -> dict[str, tuple[float, float]]:
-    out: dict[str, tuple[float, float]] = {}
-    for key, b in (subject.safety_bounds or {}).items():
-        if isinstance(b, dict):
-            out[key] = (float(b["lo"]), float(b["hi"]))
-        else:
-            out[key] = (float(b[0]), float(b[1]))
-    return out
-
-
 def _validated(subject: Subject, values: dict[str, float]) -> dict[str, float]:
     try:
-        full = core_settings.validate(values, _bounds(subject))
+        full = core_settings.validate(values, bounds_of(subject))
     except SettingsError as exc:
         raise TrialError(422, "invalid", str(exc), exc.field or "settings") from None
     return {k: full[k] for k in SETTING_KEYS}
