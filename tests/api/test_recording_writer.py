@@ -156,20 +156,3 @@ def test_a_recording_never_stored_is_reported_once_at_the_next_start(factory) ->
         ev = s.scalar(select(Event).where(Event.kind == "recording_failed"))
     assert [(a.entity_id, a.after["trial_id"]) for a in audit] == [(str(cond), tid)]
     assert ev.stream == events.trial_stream(tid) and ev.payload["condition_id"] == cond
-
-
-def test_features_from_the_feature_process_equal_those_computed_in_process(factory) -> None:
-    from gaitloop.core.features import extract_features
-    from gaitloop.services.trial_engine import EngineConfig
-
-    rec = _measurement()
-    engine = TrialEngine(factory, EngineConfig(feature_processes=1))
-    try:
-        assert engine._features is not None
-        fs = engine._extract(rec)
-    finally:
-        engine.close()
-    assert engine._features is not None  # computed there, not by the in-process fallback
-    expected = extract_features(rec, skip_s=15.0)
-    np.testing.assert_array_equal(fs.mean_legs(), expected.mean_legs())
-    assert tuple(fs.n_cycles) == tuple(expected.n_cycles)

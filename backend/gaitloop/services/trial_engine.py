@@ -18,20 +18,17 @@ buffer lives in memory; see docs/architecture.md.
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
-from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
 from sqlalchemy import bindparam, exists, func, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
-from gaitloop.core.features import FeatureSet, extract_features
+from gaitloop.core.features import extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import Recording, RecordingError, plot_payload
 from gaitloop.db.base import UTCDateTime, utcnow
@@ -61,9 +58,6 @@ class EngineConfig:
     measure_s: float = 30.0  # steady walking used for the features (≈ 15–20 strides)
     plot_hz: float = 25.0
     min_cycles: int = 5
-    # processes that compute features beside the app's interpreter (0: on the engine threads)
-    feature_processes: int = field(
-        default_factory=lambda: int(os.environ.get("GAITLOOP_FEATURE_PROCESSES", "0")))
 
 
 @dataclass
@@ -105,9 +99,6 @@ class TrialEngine:
         self._completions = ThreadPoolExecutor(COMPLETION_WORKERS,
                                                thread_name_prefix="gaitloop-measure")
         self.recordings = RecordingWriter(factory)
-        self._features = (ProcessPoolExecutor(self.config.feature_processes,
-                                              mp_context=get_context("spawn"))
-                          if self.config.feature_processes > 0 else None)
         self._report_lost()  # what an earlier run committed but never stored (one query)
 
     # --- lifecycle ------------------------------------------------------------------------
@@ -165,8 +156,6 @@ class TrialEngine:
             self.stop(trial_id)
         self._completions.shutdown(wait=True)
         self.recordings.close()  # stores what is queued
-        if self._features is not None:
-            self._features.shutdown(wait=True)
 
     def _report_lost(self) -> None:
         try:
@@ -277,7 +266,7 @@ class TrialEngine:
             # earlier steps' features, and a trial's stores stay in order)
             wait([previous], timeout=30.0)
         try:
-            fs = self._extract(recording)
+            fs = extract_features(recording, skip_s=self.config.transient_s)  # validates
         except RecordingError as exc:
             log.warning("trial %s step %s: unusable measurement (%s); measuring again",
                         rt.trial_id, step_index, exc)
@@ -307,17 +296,6 @@ class TrialEngine:
         rt.store = self.recordings.submit(PendingRecording(
             rt.trial_id, step_index, ctx.condition_id, rt.source, recording,
             features_to_json(fs, self.config.transient_s)))
-
-    def _extract(self, recording: Recording) -> FeatureSet:
-        """extract_features (it validates), in the feature process if there is one."""
-        if self._features is not None:
-            try:
-                return self._features.submit(extract_features, recording,
-                                             self.config.transient_s).result()
-            except BrokenProcessPool:
-                log.exception("the feature process died; computing features in-process")
-                self._features = None
-        return extract_features(recording, skip_s=self.config.transient_s)
 
 
 _later_step = aliased(TrialStep)
