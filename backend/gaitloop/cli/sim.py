@@ -57,10 +57,13 @@ def _load_dataset(data: Path):
     from gaitloop.core.dataset import Dataset
     from gaitloop.services.tidy import read_tidy, tidy_arrays
 
-    a = tidy_arrays(read_tidy(data))
+    tables = read_tidy(data)
+    a = tidy_arrays(tables)
+    body = {r["subject"]: (float(r["height_m"]), float(r["mass_kg"])) for r in tables.subjects
+            if r.get("height_m") not in (None, "") and r.get("mass_kg") not in (None, "")}
     return Dataset(features=a["features"], settings=a["settings"], ratings=a["ratings"],
                    subject=a["subject"], condition=a["condition"], rater=a["rater"],
-                   physiological=a["physiological"])
+                   physiological=a["physiological"], anthropometrics=body)
 
 
 def evaluate_cmd(

@@ -42,6 +42,10 @@ class Dataset:
         rater: (N,) rater names (str).
         physiological: subject code → (7,) physical settings s^ex (the IPG, Table V); every
             subject in ``subject`` must have one.
+        anthropometrics: subject code → (2,) [height (m), body mass (kg)], what a clinic
+            records (optional, issue 9 round 4: regressors of the forward strategy's IPG
+            estimator); empty by default, so data without it loads unchanged, and subjects may
+            be missing (:meth:`anthropometrics_of_rows` is then None).
     """
 
     features: np.ndarray
@@ -51,6 +55,7 @@ class Dataset:
     condition: np.ndarray
     rater: np.ndarray
     physiological: Mapping[str, np.ndarray] = field(default_factory=dict)
+    anthropometrics: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.features = np.asarray(self.features, dtype=float)
@@ -115,6 +120,16 @@ class Dataset:
                 f"no physiological settings for subject(s): {', '.join(missing)}", "physiological"
             )
         self.physiological = phys
+        body: dict[str, np.ndarray] = {}
+        for code, values in dict(self.anthropometrics).items():
+            v = np.asarray(values, dtype=float).reshape(-1)
+            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+                raise DatasetError(
+                    f"anthropometrics of subject {code!r} must be 2 positive values "
+                    "(height in m, mass in kg)", "anthropometrics",
+                )
+            body[str(code)] = v
+        self.anthropometrics = body
 
     def __len__(self) -> int:
         return int(self.features.shape[0])
@@ -148,6 +163,7 @@ class Dataset:
             condition=self.condition[sel],
             rater=self.rater[sel],
             physiological={k: v for k, v in self.physiological.items() if k in keep},
+            anthropometrics={k: v for k, v in self.anthropometrics.items() if k in keep},
         )
 
     def condition_keys(self) -> np.ndarray:
@@ -157,3 +173,10 @@ class Dataset:
     def physiological_of_rows(self) -> np.ndarray:
         """(N, 7) each row's subject's physiological settings s^ex (physical)."""
         return np.stack([self.physiological[s] for s in self.subject])
+
+    def anthropometrics_of_rows(self) -> np.ndarray | None:
+        """(N, 2) each row's subject's [height (m), mass (kg)], or None unless every subject in
+        the data set has them."""
+        if not set(self.subject) <= set(self.anthropometrics):
+            return None
+        return np.stack([self.anthropometrics[s] for s in self.subject])

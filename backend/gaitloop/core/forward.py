@@ -36,7 +36,10 @@ estimate of the subject's own physiological settings; the estimates of the trial
 ``ipg_pool`` visits (or its ``ipg_best`` best-rated ones) are averaged, and while some setting is
 more than ``target_tol`` grid steps from that estimate the strategy steps the setting with the
 largest gap (as many grid steps as the gap, up to ``max_steps``); within tolerance everywhere, the
-reward utility below decides. Without an estimator in the bundle: the utility only.
+reward utility below decides. Without an estimator in the bundle: the utility only. With
+``ipg_body`` (round 4) the estimate also uses the subject's height and mass
+(``StepContext.height_m``/``mass_kg``) when the context has both and the bundle's estimator was
+fitted with them; otherwise the estimator without covariates.
 
 Per-subject adaptation (:mod:`gaitloop.core.forward_adapt`, ``adapt``; only when the context
 carries the therapist's ratings): phases rated 3 earn nothing and pay ``keep_weight`` per unit of
@@ -80,6 +83,7 @@ from .forward_moves import (
     pooled_ipg,
     return_candidate,
     revert_candidate,
+    subject_body,
     target_step,
 )
 from .ipg_model import IpgModel
@@ -245,10 +249,12 @@ class ForwardRecommender:
         lo, hi = (estimate_bounds(ctx, cfg.correct_drop, cfg.correct_rise) if trial.done is not None
                   else estimate_bounds(ctx, 0))
 
+        body = subject_body(ctx) if cfg.ipg_body else None
+
         def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
             if not cfg.target or ipg is None:
                 return None
-            est = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best)
+            est = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best, body)
             strict = np.isfinite(lo) | np.isfinite(hi)
             if strict.any():
                 est = normalise(np.clip(denormalise(est), lo, hi))

@@ -128,6 +128,11 @@ class ForwardConfig:
     target: bool = True
     target_tol: float = 0.5
     ipg_l2: float = 1.0
+    # round 4: the IPG estimate with the subject's height and mass as regressors (the bundle's
+    # estimator fitted with them, ``IpgModel.body``) when the context carries both; without
+    # them, or for a bundle fitted without them, the estimator without covariates (default on
+    # since round 4: training folds 82.5 vs 79.7 % reached, docs/recommender.md)
+    ipg_body: bool = True
     ipg_pool: int = 2  # pool the estimates of the last k visits (0: all visits of the trial)
     ipg_best: int = 0  # instead pool the k best-rated visits (0: off)
     target_weight: tuple[float, ...] = (1.0,) * 7  # shrink the estimate to the population mean
@@ -232,7 +237,9 @@ def train_forward(
 
     ``levels``: rating scale S of the strategy's reward models (default 3: on the simulated study
     the S = 2 reward models of HS and TO collapse to constants, docs/recommender.md); None uses
-    the model's own reward models and S."""
+    the model's own reward models and S. When every subject of ``dataset`` has anthropometrics
+    (height, mass), the IPG estimators are fitted with them as well (``IpgModel.body``; used
+    when ``config.ipg_body``)."""
     from .model import fit_rewards, fitter_for, unique_conditions
 
     config = config or ForwardConfig()
@@ -248,10 +255,11 @@ def train_forward(
     main = fit_forward(X[rows].reshape(rows.size, -1), normalise(dataset.settings[rows]),
                        dataset.subject[rows], l2=config.l2)
     P = normalise(dataset.physiological_of_rows())
+    body = getattr(dataset, "anthropometrics_of_rows", lambda: None)()  # (N, 2) or None
 
     def ipg_of(r: np.ndarray) -> IpgModel:
         return fit_ipg(X[r].reshape(r.size, -1), normalise(dataset.settings[r]), P[r],
-                       l2=config.ipg_l2)
+                       l2=config.ipg_l2, body=None if body is None else body[r])
     rng = np.random.default_rng(np.random.SeedSequence([seed, 909]))
     subjects = np.unique(dataset.subject)
     out = []

@@ -27,6 +27,7 @@ __all__ = [
     "pooled_ipg",
     "return_candidate",
     "revert_candidate",
+    "subject_body",
     "target_step",
 ]
 
@@ -93,13 +94,23 @@ class MedianIpg:
     def __init__(self, models: Sequence[IpgModel]) -> None:
         self.models = list(models)
 
-    def predict(self, x48: np.ndarray, s_norm: np.ndarray) -> np.ndarray:
-        return np.median([mdl.predict(x48, s_norm) for mdl in self.models], axis=0)
+    def predict(self, x48: np.ndarray, s_norm: np.ndarray,
+                body: tuple[float, float] | None = None) -> np.ndarray:
+        return np.median([mdl.predict(x48, s_norm, body) for mdl in self.models], axis=0)
 
 
-def pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0, best: int = 0) -> np.ndarray:
+def subject_body(ctx: StepContext) -> tuple[float, float] | None:
+    """(height m, mass kg) of the trial's subject, None unless the context carries both."""
+    if ctx.height_m is None or ctx.mass_kg is None:
+        return None
+    return float(ctx.height_m), float(ctx.mass_kg)
+
+
+def pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0, best: int = 0,
+               body: tuple[float, float] | None = None) -> np.ndarray:
     """Normalised IPG estimate (7,) averaged over the trial's visits with features (the ``last``
-    ones only when > 0)."""
+    ones only when > 0); ``body`` (height m, mass kg) selects the estimator with covariates
+    (:meth:`IpgModel.predict`)."""
     visits = [(v.features, v.settings, v.ratings) for v in ctx.history if v.features is not None]
     visits.append((ctx.features, ctx.settings, ctx.ratings))
     if best and all(r is not None for _, _, r in visits):  # the best-rated ones (latest on ties)
@@ -107,7 +118,7 @@ def pooled_ipg(ipg: IpgModel, scale: Any, ctx: StepContext, last: int = 0, best:
         visits = [visits[i] for i in sorted(rank[-best:])]
     elif last > 0:
         visits = visits[-last:]
-    return np.mean([ipg.predict(scale(np.asarray(f, float)).reshape(-1), normalise(as_array(u)))
+    return np.mean([ipg.predict(scale(np.asarray(f, float)).reshape(-1), normalise(as_array(u)), body)
                     for f, u, _ in visits], axis=0)
 
 

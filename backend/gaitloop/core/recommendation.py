@@ -125,6 +125,9 @@ class StepContext:
         history: the trial's earlier measured states, oldest first, without the current one
             (empty for a first step or a caller that does not keep them; strategies that use it
             must work without it).
+        height_m: the subject's recorded height (m), None when unknown.
+        mass_kg: the subject's recorded body mass (kg), None when unknown (strategies that use
+            them — the forward strategy's IPG estimate — must work without them).
     """
 
     features: np.ndarray
@@ -135,6 +138,8 @@ class StepContext:
     observations: Mapping[str, float] | None = None
     ratings: np.ndarray | None = None
     history: tuple[Visit, ...] = ()
+    height_m: float | None = None
+    mass_kg: float | None = None
 
 
 @runtime_checkable

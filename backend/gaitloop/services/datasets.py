@@ -61,6 +61,7 @@ def load_training_data(
     raters = dict(session.execute(select(User.id, User.username)).all())
     feats, setts, rates, subj, cond, rater_names = [], [], [], [], [], []
     physiological: dict[str, np.ndarray] = {}
+    body: dict[str, np.ndarray] = {}  # subject → [height m, mass kg] (the forward IPG estimator)
     sessions_used: set[int] = set()
     for c, features, visit, subject in rows:
         ipg = visit.ipg_settings or subject.physiological_settings
@@ -73,6 +74,7 @@ def load_training_data(
                 raise TrainingDataError(
                     f"subject {subject.code} has no physiological (IPG) settings; set them first")
             physiological[subject.code] = as_array({k: ipg[k] for k in SETTING_KEYS})
+            body[subject.code] = np.array([subject.height_cm / 100.0, subject.weight_kg])
             feats.append(x)
             setts.append(s)
             rates.append([by_phase[p] for p in PHASE_CODES])
@@ -85,7 +87,7 @@ def load_training_data(
     dataset = Dataset(
         features=np.array(feats), settings=np.array(setts), ratings=np.array(rates, dtype=int),
         subject=np.array(subj), condition=np.array(cond), rater=np.array(rater_names),
-        physiological=physiological,
+        physiological=physiological, anthropometrics=body,
     )
     mean_phys = np.mean(np.array(list(physiological.values())), axis=0)
     snapshot = {

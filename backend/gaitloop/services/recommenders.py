@@ -150,6 +150,8 @@ class TrialContext:
     settings: dict[str, float]  # the trial's current (adapted) settings, physical units
     locked: tuple[str, ...]
     safety_bounds: dict[str, Any] | None
+    height_cm: float | None  # the subject's recorded height and weight (forward's IPG estimate)
+    weight_kg: float | None
     step_id: int
     step_index: int  # the trial's latest step
     condition_id: int | None
@@ -158,7 +160,7 @@ class TrialContext:
 
 _CONTEXT = (
     select(Trial.model_id, Trial.strategy, Trial.current_settings, Trial.locked, Trial.state,
-           Subject.safety_bounds, TrialStep.id, TrialStep.index, TrialStep.condition_id,
+           Subject.safety_bounds, Subject.height_cm, Subject.weight_kg, TrialStep.id, TrialStep.index, TrialStep.condition_id,
            TrialStep.recommendation.is_(None))
     .join(StudySession, StudySession.id == Trial.session_id)
     .join(Subject, Subject.id == StudySession.subject_id)
@@ -174,9 +176,10 @@ def trial_context(session: Session, trial_id: int) -> TrialContext | None:
     row = session.execute(_CONTEXT, {"trial_id": trial_id}).first()
     if row is None:
         return None
-    model_id, strategy, settings, locked, state, bounds, step_id, index, cond_id, empty = row
+    (model_id, strategy, settings, locked, state, bounds, height, weight, step_id, index, cond_id,
+     empty) = row
     return TrialContext(trial_id, model_id, strategy, dict(settings), tuple(locked or ()), bounds,
-                        step_id, index, cond_id, state == "running" and bool(empty))
+                        height, weight, step_id, index, cond_id, state == "running" and bool(empty))
 
 
 @dataclass(frozen=True)
@@ -228,6 +231,8 @@ def recommend(session: Session, ctx: TrialContext, features: np.ndarray) -> dict
             step_index=ctx.step_index,
             ratings=ratings,
             history=history,
+            height_m=None if ctx.height_cm is None else float(ctx.height_cm) / 100.0,
+            mass_kg=None if ctx.weight_kg is None else float(ctx.weight_kg),
         )
     )
     return recommendation_dict(rec, model.version)

@@ -23,7 +23,7 @@ from .ground_truth import ground_truth
 from .physiology import ipg_settings
 from .plant import PlantConfig, VirtualLokomat
 from .protocols import data_collection_protocol, space_filling_protocol
-from .subjects import Subject, sample_subjects
+from .subjects import Subject, chart_body, sample_subjects
 from .therapist import RaterProfile, VirtualTherapist, sample_raters, view_walk
 
 __all__ = ["RATED_S", "TRANSIENT_S", "Condition", "SimulatedStudy", "simulate_study"]
@@ -106,7 +106,13 @@ class SimulatedStudy:
             condition=a["condition"],
             rater=a["rater"],
             physiological=self.ipg(),
+            anthropometrics=self.anthropometrics(),
         )
+
+    def anthropometrics(self) -> dict[str, np.ndarray]:
+        """Subject code → [height m, mass kg] (2,), rounded as in the subjects table (what a
+        clinic records; :func:`study_tables`)."""
+        return {s.code: np.array(chart_body(s)) for s in self.subjects}
 
 
 def simulate_subject(
@@ -205,8 +211,8 @@ def study_tables(study: SimulatedStudy, *, raw: bool = False):
                              "raters": [r.name for r in study.raters]})
     ipg = study.ipg()
     for s in study.subjects:
-        row = {"subject": s.code, "height_m": round(s.height_m, 3), "mass_kg": round(s.mass_kg, 1),
-               "age_y": s.age, "sex": s.sex}
+        h, m = chart_body(s)
+        row = {"subject": s.code, "height_m": h, "mass_kg": m, "age_y": s.age, "sex": s.sex}
         row.update({f"ipg_{k}": float(v) for k, v in zip(SETTING_KEYS, ipg[s.code], strict=True)})
         t.subjects.append(row)
     for c in study.conditions:

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AGE_RANGE", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "Subject", "sample_subject", "sample_subjects"]
+__all__ = ["AGE_RANGE", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "Subject", "chart_body", "sample_subject",
+           "sample_subjects"]
 
 HEIGHT_RANGE_M = (1.58, 1.93)
 MASS_RANGE_KG = (52.0, 93.0)
@@ -148,6 +149,12 @@ def sample_subject(rng: np.random.Generator, code: str) -> Subject:
         friction=float(np.clip(rng.normal(0.3, 0.04), 0.2, 0.4)),
         variability=float(rng.lognormal(0.0, 0.2)),
     )
+
+
+def chart_body(subject: Subject) -> tuple[float, float]:
+    """(height m, mass kg) as a clinic records them (:meth:`Subject.public`'s rounding)."""
+    pub = subject.public()
+    return float(pub["height_m"]), float(pub["mass_kg"])  # type: ignore[arg-type]
 
 
 def sample_subjects(n: int, seed: int | np.random.Generator, prefix: str = "S") -> list[Subject]:

@@ -27,7 +27,7 @@ from .physiology import ipg_settings
 from .plant import VirtualLokomat
 from .protocols import Scenario, scenario_settings
 from .study import RATED_S, TRANSIENT_S
-from .subjects import Subject
+from .subjects import Subject, chart_body
 from .therapist import VirtualTherapist, is_physiological, view_walk
 
 # Ground-truth changes smaller than this count as "unchanged" (index units; the index is a
@@ -81,16 +81,18 @@ class TrialResult:
 
 
 def make_context(features, settings, step_index, observations, locked=(), bounds=None,
-                 ratings=None, history=()):
+                 ratings=None, history=(), body=None):
     """A core ``StepContext``; ``observations`` maps Table VI observation → salience 0..1,
-    ``ratings`` are the therapist's ratings of the current walk and ``history`` the trial's
-    earlier visits (core ``Visit``: settings, ratings, features), oldest first."""
+    ``ratings`` are the therapist's ratings of the current walk, ``history`` the trial's
+    earlier visits (core ``Visit``: settings, ratings, features), oldest first, and ``body`` the
+    subject's recorded (height m, mass kg) or None."""
     from gaitloop.core.control import StepContext
 
+    height, mass = (None, None) if body is None else body
     return StepContext(features=features, settings=settings, locked=frozenset(locked),
                        bounds=bounds, step_index=step_index, observations=observations,
                        ratings=None if ratings is None else np.asarray(ratings).copy(),
-                       history=tuple(history))
+                       history=tuple(history), height_m=height, mass_kg=mass)
 
 
 def run_trial(
@@ -122,7 +124,7 @@ def run_trial(
         if index == cap:
             break
         ctx = make_context(x, u.copy(), index, therapist.observation_salience(view, OBSERVATION_THRESHOLD),
-                           ratings=ratings, history=visits)
+                           ratings=ratings, history=visits, body=chart_body(subject))
         visits.append(Visit(u.copy(), np.asarray(ratings).copy(), np.asarray(x).copy()))
         rec_ = recommender.recommend(ctx)
         step.confidence = getattr(rec_, "confidence", None)
