@@ -15,7 +15,10 @@ export function phaseTimer(timing, { onPhase = () => {} } = {}) {
   const label = h("span.timer-phase", { "aria-live": "polite", "data-testid": "timer-phase" }, LABEL.idle);
   const bar = h("div");
   const progress = h("div.progress", { role: "progressbar", "aria-label": "Time in this phase", "aria-valuemin": 0, "aria-valuemax": 100, "aria-valuenow": 0 }, bar);
-  const startBtn = h("button.primary.big", { type: "button", onclick: () => advance() }, "Start set (15 s transient)");
+  // A click with the pointer (detail > 0) hands the keyboard back to the page: the pad keys,
+  // Enter (save) and Space then work as documented instead of pressing this button again
+  // ("Restart set" would throw the rating window away). Keyboard activation keeps the focus.
+  const startBtn = h("button.primary.big", { type: "button", onclick: (e) => { advance(); if (e.detail > 0) startBtn.blur(); } }, "Start set (15 s transient)");
   const el = h("div.timer-box", h("div.timer", num, h("div.timer-mid", label, progress), startBtn));
   let phase = "idle";
   let endsAt = 0;

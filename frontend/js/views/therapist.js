@@ -261,7 +261,9 @@ async function mountSession(root, ctx, sessionId) {
   const onKey = (e) => {
     if (typingIn(e) || e.ctrlKey || e.metaKey || e.altKey) return;
     if (pads.keydown(e)) return e.preventDefault();
-    if (e.key === "Enter" && !saveBtn.disabled && !(document.activeElement instanceof HTMLButtonElement)) { e.preventDefault(); save(); }
+    // Enter saves unless it presses a focused button; a focused pad is a radio, which Enter does not choose
+    const onButton = document.activeElement instanceof HTMLButtonElement && !document.activeElement.classList.contains("pad");
+    if (e.key === "Enter" && !saveBtn.disabled && !onButton) { e.preventDefault(); save(); }
     else if (e.key.toLowerCase() === "n" && !nextBtn.disabled) { e.preventDefault(); next(); }
     else if (e.key === " " && !(document.activeElement instanceof HTMLButtonElement)) { e.preventDefault(); timer.advance(); }
   };
