@@ -14,6 +14,17 @@ const STOP_TEXT = {
   unsure: ["Stop: the models disagree", "No change has enough agreement among the ensemble members to be proposed. Choose a change yourself, or rate the gait again."],
 };
 
+// How sure the strategy is (Recommendation.confidence / .unsure; only strategies with an
+// ensemble, e.g. `forward`, send them): the share of ensemble members that chose the same.
+function confidenceLine(rec) {
+  if (rec.confidence === null || rec.confidence === undefined) return null;
+  const pct = `${Math.round(Number(rec.confidence) * 100)} %`;
+  return rec.unsure
+    ? h("p.rec-confidence.rec-unsure", { "data-testid": "rec-confidence", dataset: { unsure: "true" } },
+      h("span", { "aria-hidden": "true" }, "? "), `Unsure: only ${pct} of the ensemble agree. Judge it yourself.`)
+    : h("p.rec-confidence", { "data-testid": "rec-confidence", dataset: { unsure: "false" } }, `${pct} of the ensemble agree`);
+}
+
 export function recCard(meta, handlers) {
   const title = h("h2", { id: "rec-title" }, "Recommendation");
   const body = h("div.rec-body", { "aria-live": "polite", "data-testid": "rec-body" });
@@ -94,7 +105,7 @@ export function recCard(meta, handlers) {
       applyBtn.textContent = "Nothing to apply";
       const [title, detail] = STOP_TEXT[rec.reason] || STOP_TEXT.converged;
       body.replaceChildren(h("p.rec-stop", { "data-testid": "rec-text", dataset: { reason: rec.reason || "converged" } }, title),
-        h("p.muted", detail), rewards,
+        h("p.muted", detail), confidenceLine(rec), rewards,
         h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
       return;
     }
@@ -102,13 +113,15 @@ export function recCard(meta, handlers) {
     const from = rec.from ?? rec.current?.[rec.setting];
     const to = rec.to ?? rec.proposed?.[rec.setting];
     const up = rec.direction > 0;
+    // the forward strategy may move 1–3 grid steps at once (docs/recommender.md)
+    const steps = spec.step ? Math.max(1, Math.round(Math.abs(Number(to) - Number(from)) / spec.step)) : 1;
     const applied = step.applied_settings !== null && step.applied_settings !== undefined;
     applyBtn.disabled = applied;
     applyBtn.textContent = applied ? "Applied" : `Apply ${spec.label} ${fmtValue(spec, to)}`;
     body.replaceChildren(
       h("p.rec-main", { "data-testid": "rec-text" }, `${spec.label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`),
-      h("p.rec-dir", `${arrow(rec.direction)} ${up ? "increase" : "decrease"} by one step (${spec.symbol}${up ? "↑" : "↓"})`),
-      rewards, h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
+      h("p.rec-dir", `${arrow(rec.direction)} ${up ? "increase" : "decrease"} by ${steps === 1 ? "one step" : `${steps} steps`} (${spec.symbol}${up ? "↑" : "↓"})`),
+      confidenceLine(rec), rewards, h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
   }
   return { el, update };
 }
