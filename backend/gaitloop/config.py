@@ -47,6 +47,9 @@ class AppSettings(BaseSettings):
     workers: int = Field(1, ge=1, description="uvicorn worker processes (PostgreSQL only if >1).")
     session_hours: float = Field(12.0, gt=0, description="Lifetime of a sign-in session.")
     cookie_secure: bool = Field(False, description="Mark cookies Secure (set behind HTTPS).")
+    thread_pool: int = Field(
+        100, ge=2, description="Worker threads for sync routes and SSE polls, per process."
+    )
     log_level: str = "info"
     job_queue: Literal["local", "procrastinate"] = Field(
         "local",

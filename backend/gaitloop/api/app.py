@@ -36,7 +36,6 @@ __all__ = ["FRONTEND_DIR", "create_app"]
 
 FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
 API_PREFIX = "/api/v1"
-THREAD_POOL_SIZE = 100
 
 
 def create_app(settings: AppSettings | None = None) -> FastAPI:
@@ -46,7 +45,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # sync routes and SSE polling share this pool; live trials keep many streams open
-        anyio.to_thread.current_default_thread_limiter().total_tokens = THREAD_POOL_SIZE
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.thread_pool
         start_background_services(app)
         try:
             yield

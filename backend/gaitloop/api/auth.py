@@ -34,7 +34,7 @@ from typing import Literal
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
-from gaitloop.api.deps import begin_request_session, get_db
+from gaitloop.api.deps import get_db, identity_session
 from gaitloop.api.errors import APIError
 from gaitloop.db.models import ROLES
 from gaitloop.services import auth as auth_service
@@ -110,7 +110,6 @@ def _cookie(request: Request, db: Session) -> Principal:
             raise APIError(
                 403, "csrf", f"missing or wrong {CSRF_HEADER} header", field=CSRF_HEADER
             )
-    request.state.auth_session = auth
     return Principal(user.id, user.username, user.role, "user", auth.id)
 
 
@@ -122,11 +121,11 @@ def current_principal(request: Request, db: Session = Depends(get_db, scope="fun
     cached = getattr(request.state, "principal", None)
     if isinstance(cached, Principal):
         return cached
-    begin_request_session(request, db)  # the request's first query: a read for GET routes
-    if "authorization" in request.headers:
-        principal = _bearer(request, db)
-    else:
-        principal = _cookie(request, db)
+    with identity_session(request, db) as lookup:  # the request's first query
+        if "authorization" in request.headers:
+            principal = _bearer(request, lookup)
+        else:
+            principal = _cookie(request, lookup)
     request.state.principal = principal
     return principal
 

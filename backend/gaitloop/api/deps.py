@@ -16,9 +16,16 @@ from typing import Any, TypeVar
 from fastapi import Request
 from sqlalchemy.orm import Session
 
-from gaitloop.db.engine import mark_read_only
+from gaitloop.db.engine import mark_read_only, read_only
 
-__all__ = ["begin_request_session", "get_db", "reads_only", "write_session"]
+__all__ = [
+    "begin_request_session",
+    "get_db",
+    "identity_session",
+    "reads_only",
+    "session_reads_only",
+    "write_session",
+]
 
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 _MARK = "__gaitloop_reads_only__"
@@ -72,6 +79,33 @@ def begin_request_session(request: Request, session: Session) -> Session:
         if ro:
             mark_read_only(session)
     return session
+
+
+@contextmanager
+def identity_session(request: Request, db: Session) -> Iterator[Session]:
+    """The session to look the caller up in (cookie session or device token); call in a worker
+    thread before the request's first statement.
+
+    Usually the request's own session, begun by :func:`begin_request_session`. On SQLite a
+    write request looks the caller up in a short read transaction of its own instead, so that
+    its write transaction — which holds SQLite's one write lock from its first statement to the
+    commit — begins in the route's own worker thread rather than in the lookup's: a request
+    holding the lock must never need another worker thread, or requests queued for the lock
+    could occupy every thread and wait for each other until the busy timeout. Reading the caller
+    apart from the write is safe: a session revoked between the two reads as revoked a moment
+    after the request.
+    """
+    begin_request_session(request, db)
+    if session_reads_only(db) or db.get_bind().dialect.name != "sqlite":
+        yield db
+        return
+    with read_only(request.app.state.session_factory) as lookup:
+        yield lookup
+
+
+def session_reads_only(session: Session) -> bool:
+    """True when :func:`begin_request_session` made ``session`` a read transaction."""
+    return bool(session.info.get(_MARK))
 
 
 @contextmanager

@@ -126,7 +126,10 @@ class TrialEngine:
         from gaitloop.services.virtual_device import VirtualDevice, body_seed, virtual_body
 
         rt = self.runtime(trial_id)
-        with self.factory() as session:
+        # a read: this runs after the starting request's commit, on the event loop, and a write
+        # transaction there would wait for SQLite's write lock while the request holding it
+        # waits for the loop to commit (a deadlock until the busy timeout)
+        with read_only(self.factory) as session:
             trial = session.get(Trial, trial_id)
             subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
             body = virtual_body(subject.code, subject.height_cm, subject.weight_kg,

@@ -9,11 +9,12 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import CSRF_COOKIE, SESSION_COOKIE, Principal, current_principal
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError, error_body
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.auth import LoginIn, LoginOut, MeOut
-from gaitloop.db.models import User
+from gaitloop.db.models import AuthSession, User
 from gaitloop.services import auth as auth_service
 
-router = APIRouter(prefix="/auth", tags=["auth"])
+router = APIRouter(route_class=TransactionRoute, prefix="/auth", tags=["auth"])
 
 
 def _me(principal: Principal, db: Session) -> MeOut:
@@ -83,9 +84,11 @@ def logout(
     db: Session = Depends(get_db, scope="function"),
 ) -> Response:
     """Revoke the current session in the database and clear both cookies."""
-    auth = getattr(request.state, "auth_session", None)
-    if auth is None:
+    if principal.is_device or principal.token_id is None:
         raise APIError(400, "bad_request", "devices have no session to sign out of")
+    auth = db.get(AuthSession, principal.token_id)
+    if auth is None:  # deleted between the lookup and now: nothing left to revoke
+        raise APIError(401, "unauthenticated", "session expired or signed out; sign in again")
     auth_service.logout(db, auth, principal)
     response = Response(status_code=204)
     secure = request.app.state.settings.cookie_secure

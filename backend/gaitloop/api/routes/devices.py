@@ -18,6 +18,7 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_device
 from gaitloop.api.deps import get_db, reads_only
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.trials import DeviceSettingsIn, SamplesIn
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.core.signals import KNOWN_CHANNELS, REQUIRED_CHANNELS, RecordingError
@@ -25,7 +26,7 @@ from gaitloop.db.models import Trial
 from gaitloop.services import audit, events
 from gaitloop.services.trials import current_step
 
-router = APIRouter(prefix="/devices", tags=["devices"])
+router = APIRouter(route_class=TransactionRoute, prefix="/devices", tags=["devices"])
 _device = require_device("admin")
 MAX_CHUNK_SAMPLES = 20_000
 

@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db, write_session
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.learning import JobOut
 from gaitloop.db.models import Job, StudyExport
 from gaitloop.services import audit, jobs
@@ -24,7 +25,7 @@ from gaitloop.services import export_jobs as service
 from gaitloop.services import study as study_service
 from gaitloop.services.export_store import iter_chunks
 
-router = APIRouter(tags=["study"])
+router = APIRouter(route_class=TransactionRoute, tags=["study"])
 _research = require_roles("researcher", "admin")
 _read = require_roles("researcher", "admin", read=True)
 

@@ -7,8 +7,9 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from gaitloop import __version__
+from gaitloop.api.routing import TransactionRoute
 
-router = APIRouter(tags=["health"])
+router = APIRouter(route_class=TransactionRoute, tags=["health"])
 
 
 @router.get("/health", summary="Service and database status")

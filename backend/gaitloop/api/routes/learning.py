@@ -8,13 +8,14 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.learning import JobOut, ModelOut, TrainIn
 from gaitloop.api.sse import event_stream_response
 from gaitloop.db.models import Job, ModelVersion
 from gaitloop.services import audit, events, jobs
 from gaitloop.services import models as model_service
 
-router = APIRouter(tags=["models"])
+router = APIRouter(route_class=TransactionRoute, tags=["models"])
 _research = require_roles("researcher")
 _read_models = require_roles("researcher", "clinician", read=True)
 

@@ -11,10 +11,11 @@ from typing import Any
 
 from fastapi import APIRouter, Response
 
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.core.phases import PHASE_LABELS, PHASE_WINDOWS, PHASES, RATING_MEANINGS
 from gaitloop.core.settings import FIXED_DEFAULTS, FIXED_SETTINGS, SETTINGS, SettingSpec
 
-router = APIRouter(tags=["meta"])
+router = APIRouter(route_class=TransactionRoute, tags=["meta"])
 
 
 def _spec(s: SettingSpec, symbol: str | None) -> dict[str, Any]:

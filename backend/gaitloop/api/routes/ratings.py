@@ -11,12 +11,13 @@ from gaitloop.api.auth import READ_ROLE, Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.lookup import service_error
 from gaitloop.api.routes.sessions import get_condition_or_404
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.ratings import ConditionRatingsOut, RatingOut, RatingsIn, RatingsOut
 from gaitloop.db.models import Rating
 from gaitloop.services import ratings as rating_service
 from gaitloop.services.ratings import StoredRating
 
-router = APIRouter(tags=["ratings"])
+router = APIRouter(route_class=TransactionRoute, tags=["ratings"])
 rater = require_roles("therapist")
 reader = require_roles("therapist", read=True)
 

@@ -13,10 +13,11 @@ from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
 from gaitloop.api.lookup import service_error
 from gaitloop.api.routes.sessions import get_condition_or_404
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.recordings import RecordingOut
 from gaitloop.services import recordings as recording_service
 
-router = APIRouter(tags=["recordings"])
+router = APIRouter(route_class=TransactionRoute, tags=["recordings"])
 uploader = require_roles("therapist", "clinician", "device")
 reader = require_roles("therapist", "clinician", read=True)
 DEFAULT_MAX_UPLOAD_BYTES = 64 * 1024 * 1024

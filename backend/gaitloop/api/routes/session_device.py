@@ -11,13 +11,14 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.sse import event_stream_response
 from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import Condition, StudySession
 from gaitloop.services import audit
 from gaitloop.services.session_walker import session_stream
 
-router = APIRouter(prefix="/sessions", tags=["sessions"])
+router = APIRouter(route_class=TransactionRoute, prefix="/sessions", tags=["sessions"])
 _walk = require_roles("therapist", "clinician")
 _read = require_roles("therapist", "clinician", read=True)
 

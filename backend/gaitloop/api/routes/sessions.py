@@ -11,6 +11,7 @@ from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
 from gaitloop.api.lookup import get_or_404, service_error
 from gaitloop.api.routes.subjects import get_subject_or_404
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.sessions import (
     ConditionIn,
     ConditionOut,
@@ -26,7 +27,7 @@ from gaitloop.services import sessions as session_service
 from gaitloop.services.protocols import BWS_BASIS
 from gaitloop.services.sessions import SessionError
 
-router = APIRouter(tags=["sessions"])
+router = APIRouter(route_class=TransactionRoute, tags=["sessions"])
 writer = require_roles("therapist", "clinician")
 reader = require_roles("therapist", "clinician", read=True)
 

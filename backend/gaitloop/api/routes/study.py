@@ -13,12 +13,13 @@ from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db, write_session
 from gaitloop.api.errors import APIError
 from gaitloop.api.routes.exports import router as exports_router
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.learning import JobOut
 from gaitloop.api.schemas.study import EvaluateIn, ReplayIn
 from gaitloop.services import audit, jobs
 from gaitloop.services import study as study_service
 
-router = APIRouter(prefix="/study", tags=["study"])
+router = APIRouter(route_class=TransactionRoute, prefix="/study", tags=["study"])
 _research = require_roles("researcher", "admin")
 _read = require_roles("researcher", "admin", read=True)
 

@@ -8,12 +8,13 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.lookup import get_or_404, service_error
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.subjects import SubjectIn, SubjectOut, SubjectPatch
 from gaitloop.db.models import Subject
 from gaitloop.services import subjects as subject_service
 from gaitloop.services.subjects import SubjectError
 
-router = APIRouter(prefix="/subjects", tags=["subjects"])
+router = APIRouter(route_class=TransactionRoute, prefix="/subjects", tags=["subjects"])
 writer = require_roles("therapist", "clinician")
 reader = require_roles("therapist", "clinician", read=True)
 

@@ -8,11 +8,12 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.lookup import service_error
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.auth import TokenCreatedOut, TokenIn, TokenOut
 from gaitloop.db.models import ServiceToken
 from gaitloop.services import auth as auth_service
 
-router = APIRouter(prefix="/service-tokens", tags=["service tokens"])
+router = APIRouter(route_class=TransactionRoute, prefix="/service-tokens", tags=["service tokens"])
 admin = require_roles("admin")
 
 

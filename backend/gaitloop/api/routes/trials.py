@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.trials import ApplyIn, ResponseIn, StepRatingsIn, TrialIn
 from gaitloop.api.sse import event_stream_response
 from gaitloop.core.settings import SETTING_KEYS
@@ -20,7 +21,7 @@ from gaitloop.services import events
 from gaitloop.services import trials as svc
 from gaitloop.services.trial_view import trial_state
 
-router = APIRouter(prefix="/trials", tags=["trials"])
+router = APIRouter(route_class=TransactionRoute, prefix="/trials", tags=["trials"])
 _run = require_roles("clinician")
 _rate = require_roles("clinician", "therapist")
 _read = require_roles("clinician", "therapist", read=True)

@@ -9,12 +9,13 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.users import UserIn, UserOut, UserPatch
 from gaitloop.db.models import User
 from gaitloop.services import users as user_service
 from gaitloop.services.accounts import AccountError, create_user
 
-router = APIRouter(prefix="/users", tags=["users"])
+router = APIRouter(route_class=TransactionRoute, prefix="/users", tags=["users"])
 admin = require_roles("admin")
 
 

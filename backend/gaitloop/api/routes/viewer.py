@@ -10,10 +10,11 @@ from sqlalchemy.orm import Session
 from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
+from gaitloop.api.routing import TransactionRoute
 from gaitloop.db.models import Trial
 from gaitloop.viz.viewer import viewer_url, ws_path
 
-router = APIRouter(prefix="/trials", tags=["viewer"])
+router = APIRouter(route_class=TransactionRoute, prefix="/trials", tags=["viewer"])
 _read = require_roles("clinician", "therapist", read=True)  # as the trial routes
 
 
