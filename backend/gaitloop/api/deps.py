@@ -47,10 +47,11 @@ async def get_db(request: Request) -> AsyncIterator[Session]:
     data that was never stored. (Mixing scopes would give a request two sessions.)
 
     It is an ``async`` dependency on purpose: its set-up and tear-down run on the event loop, not
-    in the worker-thread pool. The transaction (on SQLite: the write lock) lives from the route's
-    first statement to the commit here; if the commit needed a pool thread while every pool thread
-    waited for that lock, requests would deadlock until the busy timeout. Creating a session does
-    not connect, and committing a transaction that already holds its lock takes milliseconds.
+    in the worker-thread pool. A sync route's transaction is normally committed earlier, in the
+    route's own thread (:class:`gaitloop.api.routing.TransactionRoute`), so that a request
+    holding SQLite's write lock never waits for another pool thread; the commit here then has
+    nothing left to do, and it is what commits for async routes. Creating a session does not
+    connect.
     Whether it reads only is settled by :func:`begin_request_session`, called by the first
     dependency that queries (``current_principal``) in a worker thread — never on the loop.
     """
