@@ -67,6 +67,7 @@ async function mountStart(root, ctx) {
       [[1, "real time"], [10, "10× faster"], [100, "100× faster"], [200, "200× faster"]].map(([v, t]) => h("option", { value: v }, t)));
     const strategy = h("select", { id: "trial-strategy", name: "strategy" },
       h("option", { value: "" }, "model default"), h("option", { value: "paper" }, "paper method"),
+      h("option", { value: "forward" }, "forward sensitivity (experimental)"),
       h("option", { value: "mean_reversion" }, "baseline: mean reversion"), h("option", { value: "random" }, "baseline: random"));
     const rule = h("p.small.muted");
     const current = () => subjects.find((s) => s.id === Number(subject.value));
@@ -102,7 +103,9 @@ async function mountStart(root, ctx) {
         const trial = await api.post("/trials", body);
         ctx.navigate(`#/trial/${trial.id}`);
       } catch (err) {
-        error.textContent = err.code === "no_active_model" ? "No active model: a researcher must train and activate one first." : describe(err);
+        error.textContent = err.code === "no_active_model" ? "No active model: a researcher must train and activate one first."
+          : err.field === "strategy" && body.strategy === "forward" ? "The active model version has no forward model: choose another strategy, or ask a researcher for a version trained with it."
+          : describe(err);
       } finally {
         go.disabled = false;
       }

@@ -48,12 +48,16 @@ export async function mount(root, ctx) {
     return { key, input, el: field(label, input, help) };
   });
   const strategy = h("select", { id: "hp-strategy", name: "strategy" }, ["paper", "mean_reversion", "random"].map((s) => h("option", { value: s }, s)));
+  // the forward strategy's model and ensemble (docs/recommender.md): without it, trials on this
+  // version cannot use strategy "forward"
+  const forward = h("input", { type: "checkbox", id: "hp-forward", name: "forward" });
   const error = h("p.form-error", { role: "alert" });
   const trainBtn = h("button.primary.big", { type: "submit" }, "Retrain model");
   const form = h("form.stack", { "aria-label": "Retrain", onsubmit: async (e) => {
     e.preventDefault();
     error.textContent = "";
     const body = { strategy: strategy.value };
+    if (forward.checked) body.forward = true;
     for (const f of fields) if (f.input.value !== "") body[f.key] = Number(f.input.value);
     await busy(trainBtn, async () => {
       try {
@@ -64,6 +68,7 @@ export async function mount(root, ctx) {
       }
     });
   } }, h("div.form-grid", fields.map((f) => f.el), field("Strategy", strategy)),
+  h("label.row", forward, "Also fit the forward strategy (experimental; training takes longer)"),
   h("p.small.muted", "Empty fields take the documented defaults. Training uses all data-collection sessions."), error, h("div.row", trainBtn), progress.el);
 
   root.append(h("div.grid-2.models-grid",
