@@ -138,6 +138,7 @@ async function mountTrial(root, ctx, trialId) {
   const pending = {};
   const ratedLocally = {};
   let finishArmed = false;
+  let saving = false; // ratings on their way: Save stays disabled
 
   const pill = h("span.pill", { "data-testid": "live-pill" });
   const finishBtn = h("button.danger", { type: "button", onclick: () => finish() }, "Finish trial");
@@ -150,7 +151,7 @@ async function mountTrial(root, ctx, trialId) {
   const rateTitle = h("h2", { id: "rate-title" }, "Rate now");
   const rateNote = h("p.small.muted", { "aria-live": "polite" });
   const saveRatings = h("button.primary.big", { type: "button", disabled: true, onclick: () => rate() }, "Save ratings");
-  const pads = ratingPads(meta, { idPrefix: "tpad", compact: true, onChange: () => { saveRatings.disabled = !pads.complete(); } });
+  const pads = ratingPads(meta, { idPrefix: "tpad", compact: true, onChange: () => { saveRatings.disabled = trial.state !== "running" || saving || !pads.complete(); } });
   const tl = timeline(meta);
   const plot = jointPlot(meta, { emptyDetail: "The plot starts with the first samples of the walking subject." });
   const viewer = h("section.card.viewer-3d", { id: "viewer-3d", "aria-label": "3D view", dataset: { trialId: String(trial.id) } },
@@ -171,19 +172,23 @@ async function mountTrial(root, ctx, trialId) {
     const rec = step?.recommendation;
     const s = trial.subject || {};
     barText.textContent = `subject ${s.code} · model v${trial.model?.version ?? "?"} · ${trial.scenario ? `scenario ${trial.scenario}` : "own settings"} · ${trial.device}${trial.device === "virtual" && trial.speedup !== 1 ? ` ×${trial.speedup}` : ""} · step ${step?.index ?? 0}`;
-    finishBtn.hidden = trial.state !== "running";
-    settings.update(trial.current_settings, { marked: rec && !rec.stop ? rec.setting : null, bounds: s.safety_bounds, fixedValues: trial.fixed_settings });
+    const finished = trial.state !== "running";
+    finishBtn.hidden = finished;
+    settings.update(trial.current_settings, { marked: rec && !rec.stop && !finished ? rec.setting : null, bounds: s.safety_bounds, fixedValues: trial.fixed_settings });
     card.update(trial, pending);
     tl.render(trial);
     const idx = step?.index ?? 0;
     rateTitle.textContent = `Rate now — the gait at step ${idx}`;
     const saved = step?.ratings_sum !== null && step?.ratings_sum !== undefined;
-    rateNote.textContent = saved ? `Saved: sum ${step.ratings_sum} of 12${ratedLocally[idx] ? "" : " (by someone on this trial)"}` : "Rate each phase, then save.";
+    const savedText = saved ? `Saved: sum ${step.ratings_sum} of 12${ratedLocally[idx] ? "" : " (by someone on this trial)"}.` : "";
+    rateNote.textContent = finished ? `${savedText} The trial is ${trial.state}; ratings are closed.`.trim() : savedText || "Rate each phase, then save.";
     if (pads.step !== idx) {
       pads.step = idx;
       pads.set(ratedLocally[idx] || {});
-      saveRatings.disabled = !pads.complete();
     }
+    // a finished trial's outcome is fixed: no more ratings (as no more answers or changes)
+    pads.setDisabled(finished);
+    saveRatings.disabled = finished || saving || !pads.complete();
   }
 
   function stepAt(i) {
@@ -284,6 +289,7 @@ async function mountTrial(root, ctx, trialId) {
     const index = step.index;
     const values = { ...pads.values };
     saveRatings.disabled = true;
+    saving = true;
     try {
       const out = await sendReliably("POST", `/trials/${trialId}/steps/${index}/ratings`, values, {
         onRetry: () => { rateNote.textContent = "Not saved yet: kept and sent once the connection is back."; },
@@ -295,8 +301,8 @@ async function mountTrial(root, ctx, trialId) {
     } catch (err) {
       toastError(err, "Ratings not saved");
     } finally {
+      saving = false;
       render();
-      saveRatings.disabled = !pads.complete();
     }
   }
 
