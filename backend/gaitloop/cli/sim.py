@@ -37,7 +37,8 @@ def simulate_study_cmd(
     raters: int = typer.Option(2, "--raters", min=1),
     raw: bool = typer.Option(False, "--raw", help="Also write the raw recordings (CSV)."),
     protocol: str = typer.Option("table8", "--protocol",
-                                 help="table8 (paper) or space_filling (multi-setting design)."),
+                                 help="table8 (paper), space_filling (multi-setting design) or "
+                                      "multi_deviation (2–4 settings × 1–3 grid steps off the IPG)."),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Simulate the paper's data collection (Table VIII) and write it as tidy CSV tables."""

@@ -22,7 +22,12 @@ from gaitloop.core.signals import Recording
 from .ground_truth import ground_truth
 from .physiology import ipg_settings
 from .plant import PlantConfig, VirtualLokomat
-from .protocols import data_collection_protocol, space_filling_protocol
+from .protocols import (
+    PROTOCOLS,
+    data_collection_protocol,
+    multi_deviation_protocol,
+    space_filling_protocol,
+)
 from .subjects import Subject, chart_body, sample_subjects
 from .therapist import RaterProfile, VirtualTherapist, sample_raters, view_walk
 
@@ -125,14 +130,18 @@ def simulate_subject(
     protocol: str = "table8",
 ) -> list[Condition]:
     """Walk and rate the 32 sets of one subject (Table VIII, or the optional space-filling
-    multi-setting design of :func:`~gaitloop.sim.protocols.space_filling_protocol`)."""
+    multi-setting design of :func:`~gaitloop.sim.protocols.space_filling_protocol`, or the
+    trial-sized multi-setting deviations of
+    :func:`~gaitloop.sim.protocols.multi_deviation_protocol`)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     if protocol == "table8":
         protocol_sets = data_collection_protocol(subject)
     elif protocol == "space_filling":
         protocol_sets = space_filling_protocol(subject, seed=seed)
+    elif protocol == "multi_deviation":
+        protocol_sets = multi_deviation_protocol(subject, seed=seed)
     else:
-        raise ValueError(f"unknown protocol {protocol!r} (table8, space_filling)")
+        raise ValueError(f"unknown protocol {protocol!r} ({', '.join(PROTOCOLS)})")
     protocol = protocol_sets
     plant = VirtualLokomat(subject, protocol[0][1], seed=seed, config=config)
     out = []
@@ -177,8 +186,9 @@ def simulate_study(
         raters: number of virtual therapists rating every walk (2 by default).
         progress: optional callback ``progress(done_subjects, n_subjects)``.
         keep_recordings: keep the raw 75-s recordings (memory: ~1.4 MB per condition).
-        protocol: "table8" (the paper's) or "space_filling" (multi-setting design, issue 9);
-            the subjects, raters and seeds are the same for both.
+        protocol: "table8" (the paper's), "space_filling" (multi-setting design, issue 9) or
+            "multi_deviation" (2–4 settings × 1–3 grid steps, issue 9 round 5); the subjects,
+            raters and seeds are the same for all.
     """
     ss = np.random.SeedSequence(seed)
     s_subj, s_rater, s_walk = ss.spawn(3)
