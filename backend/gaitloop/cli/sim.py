@@ -38,7 +38,8 @@ def simulate_study_cmd(
     raw: bool = typer.Option(False, "--raw", help="Also write the raw recordings (CSV)."),
     protocol: str = typer.Option("table8", "--protocol",
                                  help="table8 (paper), space_filling (multi-setting design) or "
-                                      "multi_deviation (2–4 settings × 1–3 grid steps off the IPG)."),
+                                      "multi_deviation (2–4 settings × 1–3 grid steps off the IPG) or "
+                                      "mixed (half Table VIII, half multi_deviation)."),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Simulate the paper's data collection (Table VIII) and write it as tidy CSV tables."""

@@ -34,6 +34,7 @@ __all__ = [
     "Scenario",
     "apply_deviation",
     "data_collection_protocol",
+    "mixed_protocol",
     "multi_deviation_protocol",
     "scenario_settings",
     "space_filling_protocol",
@@ -201,7 +202,17 @@ def multi_deviation_protocol(
     return out
 
 
-PROTOCOLS = ("table8", "space_filling", "multi_deviation")
+def mixed_protocol(subject: Subject, seed: int = 0) -> list[tuple[ProtocolSet, np.ndarray]]:
+    """Half Table VIII, half multi-setting deviations, 32 walks as Table VIII: the odd-numbered
+    Table VIII sets (1, 3, …, 31: the IPG and one of each pair of single-setting deviations),
+    then 16 sets of :func:`multi_deviation_protocol` (its sets 2..17), renumbered 1..32."""
+    half = [data_collection_protocol(subject)[i] for i in range(0, len(TABLE_VIII), 2)]
+    multi = multi_deviation_protocol(subject, n_sets=len(TABLE_VIII) - len(half) + 1, seed=seed)[1:]
+    return [(ProtocolSet(n, ps.group, ps.deviation), u)
+            for n, (ps, u) in enumerate(half + multi, start=1)]
+
+
+PROTOCOLS = ("table8", "space_filling", "multi_deviation", "mixed")
 
 
 # Table VI, right column: observation → the therapists' rule as (setting, direction) in order.

@@ -25,6 +25,7 @@ from .plant import PlantConfig, VirtualLokomat
 from .protocols import (
     PROTOCOLS,
     data_collection_protocol,
+    mixed_protocol,
     multi_deviation_protocol,
     space_filling_protocol,
 )
@@ -140,6 +141,8 @@ def simulate_subject(
         protocol_sets = space_filling_protocol(subject, seed=seed)
     elif protocol == "multi_deviation":
         protocol_sets = multi_deviation_protocol(subject, seed=seed)
+    elif protocol == "mixed":
+        protocol_sets = mixed_protocol(subject, seed=seed)
     else:
         raise ValueError(f"unknown protocol {protocol!r} ({', '.join(PROTOCOLS)})")
     protocol = protocol_sets
@@ -187,8 +190,9 @@ def simulate_study(
         progress: optional callback ``progress(done_subjects, n_subjects)``.
         keep_recordings: keep the raw 75-s recordings (memory: ~1.4 MB per condition).
         protocol: "table8" (the paper's), "space_filling" (multi-setting design, issue 9) or
-            "multi_deviation" (2–4 settings × 1–3 grid steps, issue 9 round 5); the subjects,
-            raters and seeds are the same for all.
+            "multi_deviation" (2–4 settings × 1–3 grid steps, issue 9 round 5) or "mixed" (half
+            Table VIII, half multi_deviation); the subjects, raters and seeds are the same for
+            all.
     """
     ss = np.random.SeedSequence(seed)
     s_subj, s_rater, s_walk = ss.spawn(3)
