@@ -91,3 +91,23 @@ def _beside_its_words(page, selector: str) -> bool:  # type: ignore[no-untyped-d
       const first = range.getClientRects()[0], b = box.getBoundingClientRect();
       return first.top < b.bottom && b.top < first.bottom && first.left > b.right;
     }""", selector))
+
+
+def test_version_details_say_whether_the_forward_model_is_fitted(app_server, page) -> None:  # type: ignore[no-untyped-def]
+    sign_in(page, app_server, "researcher")
+    page.get_by_role("button", name="Details of v1").click()
+    expect(page.get_by_test_id("forward-fitted")).to_have_text(
+        "Forward strategy: fitted (clinicians can choose it for a trial).")  # the demo seed fits it
+
+
+def test_version_details_say_when_the_forward_model_is_missing(app_server, page) -> None:  # type: ignore[no-untyped-def]
+    def without_forward(route) -> None:  # type: ignore[no-untyped-def]
+        model = route.fetch().json()
+        (model.get("parameters") or {}).pop("forward", None)
+        route.fulfill(status=200, content_type="application/json", body=json.dumps(model))
+
+    sign_in(page, app_server, "researcher")
+    page.route(re.compile(r".*/api/v1/models/\d+$"), without_forward)
+    page.get_by_role("button", name="Details of v1").click()
+    expect(page.get_by_test_id("forward-fitted")).to_have_text(
+        "Forward strategy: not fitted (trials on this version cannot use it).")

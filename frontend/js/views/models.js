@@ -124,6 +124,9 @@ export async function mount(root, ctx) {
       clear(detailBox, h("h3", `Version ${m.version} `, m.active ? h("span.badge.badge-active", "active") : null),
         h("p.small.muted", `${m.strategy} · created ${fmtTime(m.created_at)}${m.activated_at ? ` · activated ${fmtTime(m.activated_at)}` : ""}`),
         m.error ? h("p.form-error", m.error) : null,
+        h("p.small", { "data-testid": "forward-fitted" }, m.parameters?.forward
+          ? "Forward strategy: fitted (clinicians can choose it for a trial)."
+          : "Forward strategy: not fitted (trials on this version cannot use it)."),
         h("h3", "Hyperparameters"), keyValues(m.hyperparameters, "hyperparameters"),
         h("h3", "Metrics"), keyValues(m.metrics, "metrics"),
         h("h3", "Training-data snapshot"), keyValues(m.training_snapshot, "training-data snapshot"));
