@@ -72,12 +72,17 @@ async function mountStart(root, ctx) {
     const rule = h("p.small.muted");
     const current = () => subjects.find((s) => s.id === Number(subject.value));
     let editor = settingsEditor(meta, current()?.physiological_settings || {}, { idPrefix: "init" });
-    const editorBox = h("div", { hidden: true }, h("p.small.muted", "Starting values: the subject's IPG if known."), editor.el);
+    const startNote = () => (current()?.physiological_settings ? "Starting values: the subject's IPG."
+      : "Starting values: the middle of each device range (this subject's IPG is not recorded).");
+    const editorBox = h("div", { hidden: true }, h("p.small.muted", { "data-testid": "start-values-note" }, startNote()), editor.el);
     const sync = () => {
       const own = mode.value === "settings";
       scenario.closest(".field").hidden = own;
       editorBox.hidden = !own;
-      if (own && device.value === "virtual") rule.textContent = "The virtual Lokomat walks the subject's simulated body at these settings.";
+      if (own) {
+        rule.textContent = device.value === "virtual" ? "The virtual Lokomat walks the subject's simulated body at these settings."
+          : "Set the robot to these settings; its adapter sends the samples to the server.";
+      }
       const sc = meta.scenarios.find((s) => s.number === Number(scenario.value));
       if (!own && sc) rule.textContent = `Scenario ${sc.number}: ${sc.title}. Therapists' heuristic (Table VI): ${sc.rule.map((r) => `${meta.settings.find((s) => s.key === r.setting)?.label} ${r.direction > 0 ? "↑" : "↓"}`).join(", ")}`;
       speedup.closest(".field").hidden = device.value !== "virtual";
@@ -85,6 +90,7 @@ async function mountStart(root, ctx) {
     };
     subject.addEventListener("change", () => {
       editor = settingsEditor(meta, current()?.physiological_settings || {}, { idPrefix: "init" });
+      editorBox.firstChild.textContent = startNote();
       editorBox.replaceChildren(editorBox.firstChild, editor.el);
     });
     for (const c of [mode, scenario, device]) c.addEventListener("change", sync);
