@@ -167,3 +167,26 @@ def test_events_from_memory_and_from_the_table_arrive_once_in_order(server: Live
     # the table holds exactly these after the state's marker
     replay = _read_until(clin, url, len(live), got[0].id)
     assert [(int(e.id), e.event) for e in replay] == live
+
+
+def test_a_finished_trial_takes_no_more_ratings_or_answers(server: LiveServer) -> None:
+    clin, dev, tid = _external_trial(server)
+    ratings = {"HS": 2, "MS": 2, "TO": 3, "MSW": 2}
+    assert clin.post(f"{API}/trials/{tid}/steps/0/ratings", json=ratings).status_code == 200
+    fin = clin.post(f"{API}/trials/{tid}/finish")
+    assert fin.status_code == 200, fin.text
+    outcome = clin.get(f"{API}/trials/{tid}").json()
+
+    late = clin.post(f"{API}/trials/{tid}/steps/0/ratings",
+                     json={"HS": 1, "MS": 1, "TO": 1, "MSW": 1})
+    assert late.status_code == 409, late.text
+    assert late.json()["error"]["code"] == "trial_finished"
+    answer = clin.post(f"{API}/trials/{tid}/steps/0/response",
+                       json={"answer": "agree", "client_id": "late-answer"})
+    assert answer.status_code == 409, answer.text
+    assert answer.json()["error"]["code"] == "trial_finished"
+    after = clin.get(f"{API}/trials/{tid}").json()
+    assert after["steps"][0]["ratings_sum"] == outcome["steps"][0]["ratings_sum"] == 9
+    assert after["steps"][0]["response"] is None
+    dev.close()
+    clin.close()

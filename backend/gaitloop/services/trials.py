@@ -190,7 +190,10 @@ def respond(
     trial = _trial(session, trial_id, running=False)
     step = step_by_index(session, trial.id, index)
     if step.response_client_id == client_id:
-        return step, False
+        return step, False  # a retry, also after the trial finished: nothing changes
+    if trial.state != "running":
+        raise TrialError(409, "trial_finished",
+                         f"trial {trial_id} is {trial.state}: its answers are final")
     if step.recommendation is None:
         raise TrialError(409, "no_recommendation", f"step {index} has no recommendation yet")
     before = {"response": step.response, "reason": step.response_reason}
@@ -271,8 +274,11 @@ def apply_change(
 def rate_step(
     session: Session, actor: Any, trial_id: int, index: int, ratings: dict[str, int]
 ) -> TrialStep:
-    """Store the four phase ratings (1–3) of a step's condition by the caller; sets ratings_sum."""
-    trial = _trial(session, trial_id, running=False)
+    """Store the four phase ratings (1–3) of a step's condition by the caller; sets ratings_sum.
+
+    Only while the trial runs: finishing writes the trial's outcome from the steps' sums, and a
+    later rating would change a step's sum behind it (409 ``trial_finished``)."""
+    trial = _trial(session, trial_id)
     step = step_by_index(session, trial.id, index)
     codes = [p.value for p in PHASES]
     if sorted(ratings) != sorted(codes):
