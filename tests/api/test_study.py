@@ -88,15 +88,16 @@ def test_table7_and_agreement_equal_a_recomputation_from_the_export(study, clien
     for tno, t in trials.items():
         if t["state"] != "finished":
             continue
-        rated = sorted((s for s in steps[tno] if s["ratings_sum"]), key=lambda s: int(s["index"]))
+        ordered = sorted(steps[tno], key=lambda s: int(s["index"]))
         records.append(TrialRecord(subject=t["subject"], strategy=t["strategy"], steps=tuple(
-            StepRecord(ratings_sum=float(s["ratings_sum"]), response=s["response"] or None,
+            StepRecord(ratings_sum=float(s["ratings_sum"]) if s["ratings_sum"] else None,
+                       response=s["response"] or None,
                        algorithm_stop=s["algorithm_stop"] == "true",
                        therapist_physiological=s["therapist_physiological"] == "true",
                        setting=s["applied_setting"] or None,
                        direction=int(np.sign(float(s["applied_to"]) - float(s["applied_from"])))
                        if s["applied_setting"] else 0)
-            for s in rated)))
+            for s in ordered)))
     assert t7["n_trials"] == len(records) == len(study["trials"])
     _close(_nan_to_none(table7(records)), t7["all"])
     for strategy in ("paper", "random"):

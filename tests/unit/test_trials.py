@@ -61,3 +61,34 @@ def test_by_strategy_and_validation() -> None:
         TrialRecord(subject="S1", steps=())
     with pytest.raises(ValueError, match="at least one"):
         table7([])
+
+
+def test_unrated_steps_keep_their_index_and_leave_their_adaptations_out() -> None:
+    # step 0 not rated, judged physiological at step 2; answers at steps 0 and 1
+    t = _trial("S1", [None, 8, 10, None, 11], phys_at=2, stop_at=1,  # type: ignore[list-item]
+               responses=["agree", "agree", None, None, None])
+    row = table7([t])["overall"]
+    assert row["apt"] == 2 and row["apt_algorithm"] == 1  # indices of the trial, not renumbered
+    assert row["agree"] == 2
+    # only 8 → 10 has both sides rated
+    assert row["adaptations"] == 1 and row["improved"] == 100.0
+    with pytest.raises(ValueError, match="finite"):
+        StepRecord(ratings_sum=float("nan"))
+
+
+def test_records_from_rows_keeps_unrated_steps() -> None:
+    from gaitloop.services.study import records_from_rows
+
+    def step(index: int, total: int | None, phys: bool = False) -> dict:
+        return {"index": index, "ratings_sum": total, "response": None, "algorithm_stop": False,
+                "therapist_physiological": phys, "applied_setting": None,
+                "applied_direction": 0}
+
+    rows = [{"trial": 1, "subject": "S1", "strategy": "paper", "scenario": None,
+             "steps": [step(1, 9, phys=True), step(0, None)]},
+            {"trial": 2, "subject": "S1", "strategy": "paper", "scenario": None,
+             "steps": [step(0, None)]}]
+    records, skipped = records_from_rows(rows)
+    assert skipped == 1 and len(records) == 1
+    assert [s.ratings_sum for s in records[0].steps] == [None, 9.0]
+    assert records[0].first("therapist_physiological") == 1

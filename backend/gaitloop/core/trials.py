@@ -13,7 +13,10 @@ measurement after the k-th applied adaptation. Definitions (also in docs/method.
   ``algorithm_not_reached`` counts trials in which the algorithm never said stop.
 * **improved** / **not degraded**: share (in %) of adaptations k = 1..K after which the sum of
   the four ratings rose (``sum_k > sum_{k−1}``) / did not fall (``sum_k ≥ sum_{k−1}``), pooled
-  over all adaptations of the trials in the group (per subject, and overall).
+  over all adaptations of the trials in the group (per subject, and overall). An adaptation
+  counts only when the measurements before and after it were both rated (``ratings_sum`` not
+  None); ``adaptations`` in a summary is that number. An unrated step still counts for APT, the
+  algorithm's stop and the answers: step indices are those of the trial, never renumbered.
 * **agreement**: counts of responses ``agree`` (✓), ``disagree`` (✗), ``unsure`` (?) to the
   recommendations, and ``no_response`` for steps that had a recommendation but no answer.
   A step's ``response`` is the answer to the recommendation made at that measurement.
@@ -37,7 +40,8 @@ class StepRecord:
     """One measurement of a trial.
 
     Attributes:
-        ratings_sum: sum of the four phase ratings at this measurement (4..12).
+        ratings_sum: sum of the four phase ratings at this measurement (4..12), or None when
+            the measurement was not rated.
         response: the therapist's answer to the recommendation made here: "agree", "disagree",
             "unsure", or None (no recommendation or no answer).
         algorithm_stop: the algorithm said *stop* (physiological) at this measurement.
@@ -45,7 +49,7 @@ class StepRecord:
         setting, direction: the change applied after this measurement (None/0 for the last).
     """
 
-    ratings_sum: float
+    ratings_sum: float | None
     response: str | None = None
     algorithm_stop: bool = False
     therapist_physiological: bool = False
@@ -53,8 +57,8 @@ class StepRecord:
     direction: int = 0
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.ratings_sum):
-            raise ValueError(f"ratings_sum must be finite, got {self.ratings_sum!r}")
+        if self.ratings_sum is not None and not np.isfinite(self.ratings_sum):
+            raise ValueError(f"ratings_sum must be finite or None, got {self.ratings_sum!r}")
         if self.response is not None and self.response not in RESPONSES:
             raise ValueError(f"response must be one of {RESPONSES} or None, got {self.response!r}")
 
@@ -100,8 +104,10 @@ def summarise(records: Sequence[TrialRecord]) -> dict[str, Any]:
     up = same_or_up = n_adapt = 0
     counts = dict.fromkeys(RESPONSES + ("no_response",), 0)
     for t in records:
-        sums = np.array([s.ratings_sum for s in t.steps], dtype=float)
+        sums = np.array([np.nan if s.ratings_sum is None else s.ratings_sum for s in t.steps],
+                        dtype=float)
         d = np.diff(sums)
+        d = d[np.isfinite(d)]  # both sides of the adaptation rated
         up += int((d > 0).sum())
         same_or_up += int((d >= 0).sum())
         n_adapt += d.size

@@ -206,22 +206,27 @@ def trial_rows(
 
 
 def records_from_rows(rows: Iterable[Mapping[str, Any]]) -> tuple[list[TrialRecord], int]:
-    """TrialRecords (rated steps only) and the number of trials skipped for lack of ratings.
+    """TrialRecords with every step (an unrated one has ``ratings_sum`` None) and the number of
+    trials skipped because none of their steps was rated.
 
     ``rows``: :func:`trial_rows` output, or the same shape rebuilt from an export's CSVs.
+    Unrated steps are kept so that step indices — APT, the algorithm's stop, the answers — stay
+    those of the trial; :func:`gaitloop.core.trials.summarise` leaves the adaptations next to
+    them out of improved / not degraded.
     """
     records, skipped = [], 0
     for t in rows:
         steps = [
-            StepRecord(ratings_sum=float(s["ratings_sum"]), response=s["response"] or None,
+            StepRecord(ratings_sum=None if s["ratings_sum"] in (None, "")
+                       else float(s["ratings_sum"]),
+                       response=s["response"] or None,
                        algorithm_stop=bool(s["algorithm_stop"]),
                        therapist_physiological=bool(s["therapist_physiological"]),
                        setting=s["applied_setting"] or None,
                        direction=int(s["applied_direction"] or 0))
             for s in sorted(t["steps"], key=lambda s: int(s["index"]))
-            if s["ratings_sum"] not in (None, "")
         ]
-        if not steps:
+        if all(s.ratings_sum is None for s in steps):
             skipped += 1
             continue
         records.append(TrialRecord(subject=t["subject"], steps=tuple(steps),
