@@ -92,3 +92,23 @@ def test_records_from_rows_keeps_unrated_steps() -> None:
     assert skipped == 1 and len(records) == 1
     assert [s.ratings_sum for s in records[0].steps] == [None, 9.0]
     assert records[0].first("therapist_physiological") == 1
+
+
+def test_report_timeline_marks_the_physiological_step_where_it_was_measured() -> None:
+    import re
+
+    from gaitloop.services.report import timeline_svg
+
+    def step(index: int, total: int | None, phys: bool = False) -> dict:
+        return {"index": index, "ratings_sum": total, "response": None, "algorithm_stop": False,
+                "therapist_physiological": phys, "applied_setting": None,
+                "applied_direction": 0}
+
+    # step 0 unrated; rated at 1 and 2; judged physiological at step 2
+    svg = timeline_svg({"trial": 5, "subject": "S1", "strategy": "paper", "scenario": None,
+                        "steps": [step(0, None), step(1, 8), step(2, 11, phys=True)]})
+    circles = [float(v) for v in re.findall(r"<circle cx='([\d.]+)'", svg)]
+    rect_x = float(re.search(r"<rect x='([\d.]+)'", svg).group(1))  # type: ignore[union-attr]
+    assert len(circles) == 2
+    assert rect_x + 6 == pytest.approx(circles[1])  # under step 2's point, not step 1's
+    assert circles[0] > 34 + 1  # step 1 sits right of where an unrated step 0 would be

@@ -82,12 +82,13 @@ T7_HEAD = ["Subject (body type)", "Trials", "APT", "Improved", "Not degraded", "
 
 
 def timeline_svg(trial: dict[str, Any], width: int = 320, height: int = 180) -> str:
-    """Fig. 6-style timeline of one trial (rated steps only)."""
+    """Fig. 6-style timeline of one trial: its rated steps, each at its own step index (an
+    unrated step leaves a gap in the x positions, not a renumbering)."""
     records, _ = records_from_rows([trial])
-    steps = [s for s in sorted(trial["steps"], key=lambda s: s["index"])
-             if s["ratings_sum"] is not None]
+    ordered = sorted(trial["steps"], key=lambda s: s["index"])
+    steps = [s for s in ordered if s["ratings_sum"] is not None]
     left, right, top, bottom = 34, 12, 14, 26
-    n = max(len(steps) - 1, 1)
+    n = max(len(ordered) - 1, 1)
     x = lambda k: left + (width - left - right) * k / n
     y = lambda v: top + (height - top - bottom) * (12 - v) / 8
     parts = [(f"<svg class='timeline' role='img' viewBox='0 0 {width} {height}' width='{width}' "
@@ -100,11 +101,12 @@ def timeline_svg(trial: dict[str, Any], width: int = 320, height: int = 180) -> 
     parts.append(f"<text x='{(left + width - right) / 2}' y='{height - 4}' font-size='10' "
                  f"text-anchor='middle'>adaptations</text>")
     if steps:
-        pts = " ".join(f"{x(k):.1f},{y(s['ratings_sum']):.1f}" for k, s in enumerate(steps))
+        pts = " ".join(f"{x(s['index']):.1f},{y(s['ratings_sum']):.1f}" for s in steps)
         parts.append(f"<polyline points='{pts}' fill='none' stroke='#1f5fa8' stroke-width='2'/>")
     therapist = records[0].first("therapist_physiological") if records else None
     algorithm = records[0].first("algorithm_stop") if records else None
-    for k, s in enumerate(steps):
+    for s in steps:
+        k = s["index"]
         cx, cy = x(k), y(s["ratings_sum"])
         parts.append(f"<circle cx='{cx:.1f}' cy='{cy:.1f}' r='3.5' fill='#1f5fa8'/>")
         label = []
