@@ -82,3 +82,25 @@ def test_demo_seed_fills_an_empty_database_once(tmp_path: Path) -> None:
     assert active == [1] and recordings == 32
     again = _run(["demo", "seed", "--subjects", "1"], env)
     assert again.returncode == 2 and "seeds only an empty" in again.stderr
+
+
+def test_study_commands_on_an_unmigrated_database_say_what_to_do(tmp_path: Path) -> None:
+    env = dict(os.environ)
+    missing = tmp_path / "typo.db"
+    out = _run(["study", "table7", "--database", f"sqlite:///{missing}"], env)
+    assert out.returncode == 2 and "no database at" in out.stderr and "Traceback" not in out.stderr
+    assert not missing.exists()  # nothing created behind a typo
+
+    empty = tmp_path / "empty.db"
+    empty.touch()
+    pkg = tmp_path / "pkg.zip"
+    pkg.write_bytes(b"not looked at")
+    out = _run(["import", str(pkg), "--database", f"sqlite:///{empty}"], env)
+    assert out.returncode == 2 and "has no schema" in out.stderr and "db upgrade" in out.stderr
+    assert "Traceback" not in out.stderr
+
+    url = f"sqlite:///{empty}"
+    assert _run(["db", "upgrade", "--database", url], env).returncode == 0
+    assert _run(["db", "current", "--database", url], env).stdout.strip() != "(empty)"
+    out = _run(["study", "table7", "--database", url, "--json"], env)
+    assert out.returncode == 0, out.stderr

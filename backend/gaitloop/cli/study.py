@@ -31,11 +31,34 @@ def _factory(database: str | None) -> Iterator[Any]:
     from gaitloop.config import get_settings
     from gaitloop.db import make_engine, make_session_factory
 
-    engine = make_engine(database or get_settings().database_url)
+    url = database or get_settings().database_url
+    _require_schema(url)
+    engine = make_engine(url)
     try:
         yield make_session_factory(engine)
     finally:
         engine.dispose()
+
+
+def _require_schema(url: str) -> None:
+    """Exit with a one-line message (code 2) unless the database is migrated to the head."""
+    from sqlalchemy.engine import make_url
+
+    from gaitloop.db import migrate
+    from gaitloop.db.engine import sqlite_path
+
+    path = sqlite_path(url)
+    if path is not None and not path.exists():  # do not leave an empty file behind a typo
+        typer.echo(f"no database at {path}: create it with `gaitloop db upgrade --database "
+                   f"{url}`", err=True)
+        raise typer.Exit(2)
+    current, head = migrate.current_revision(url), migrate.head_revision()
+    if current != head:
+        shown = make_url(url).render_as_string(hide_password=True)
+        state = "has no schema" if current is None else f"is at revision {current}, not {head}"
+        typer.echo(f"the database {shown} {state}: run `gaitloop db upgrade --database "
+                   f"{shown}` first", err=True)
+        raise typer.Exit(2)
 
 
 def _filter(date_from: str | None, date_to: str | None, kind: str | None,
