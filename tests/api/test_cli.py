@@ -104,3 +104,18 @@ def test_study_commands_on_an_unmigrated_database_say_what_to_do(tmp_path: Path)
     assert _run(["db", "current", "--database", url], env).stdout.strip() != "(empty)"
     out = _run(["study", "table7", "--database", url, "--json"], env)
     assert out.returncode == 0, out.stderr
+
+
+def test_study_agreement_without_answers_says_so(tmp_path: Path) -> None:
+    """An empty study printed a bare "all"; it says that no answers are logged (``--json`` keeps
+    the structure)."""
+    url = f"sqlite:///{tmp_path / 'agree.db'}"
+    env = dict(os.environ)
+    assert _run(["db", "upgrade", "--database", url], env).returncode == 0
+    out = _run(["study", "agreement", "--database", url], env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == (
+        "no answers logged yet (0 finished trials, 0 recommendations without an answer)")
+    raw = json.loads(_run(["study", "agreement", "--database", url, "--json"], env).stdout)
+    assert raw["n_trials"] == 0 and raw["all"]["by_therapist"] == {}
+    assert set(raw["all"]["overall"]) >= {"agree", "disagree", "unsure", "no_response"}

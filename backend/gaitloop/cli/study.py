@@ -123,6 +123,12 @@ def agreement_cmd(database: str | None = _DB, date_from: str | None = _FROM,
     if as_json:
         _echo(out)
         return
+    overall = out["all"]["overall"]
+    if not any(overall[k] for k in ("agree", "disagree", "unsure")):
+        unanswered = overall["no_response"]
+        typer.echo(f"no answers logged yet ({out['n_trials']} finished trials, "
+                   f"{unanswered} recommendations without an answer)")
+        return
     for name, g in [("all", out["all"]), *out["strategies"].items()]:
         typer.echo(f"\n{name}")
         for label, rows in (("therapist", g["by_therapist"]), ("setting", g["by_setting"])):
