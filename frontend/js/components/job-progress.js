@@ -2,6 +2,8 @@
 
 import { h } from "../dom.js";
 
+const SAYS_STATUS = new Set(["queued", "started", "running", "done", "succeeded", "failed"]);
+
 export function jobProgress() {
   const bar = h("div");
   const meter = h("div.progress", { role: "progressbar", "aria-label": "Job progress", "aria-valuemin": 0, "aria-valuemax": 100, "aria-valuenow": 0, "data-testid": "job-progress" }, bar);
@@ -16,7 +18,10 @@ export function jobProgress() {
       meter.setAttribute("aria-valuenow", String(pct));
       meter.setAttribute("aria-valuetext", `${pct} % — ${job.status}`);
       const what = { queued: "Queued", running: "Running", succeeded: "Done", failed: "Failed" }[job.status] || job.status;
-      text.textContent = `Job ${job.id}: ${what} · ${pct} %${job.message ? ` · ${job.message}` : ""}${job.error ? ` — ${job.error}` : ""}`;
+      // the server's lifecycle messages (services/jobs.py: "queued", "started", "done", "failed")
+      // only repeat the status ("Done · 100 % · done"); a progress message ("loading training data") is shown
+      const message = job.message && !SAYS_STATUS.has(job.message.trim().toLowerCase()) ? job.message : "";
+      text.textContent = `Job ${job.id}: ${what} · ${pct} %${message ? ` · ${message}` : ""}${job.error ? ` — ${job.error}` : ""}`;
       text.className = job.status === "failed" ? "form-error" : "";
     },
   };
