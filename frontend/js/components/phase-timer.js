@@ -1,5 +1,6 @@
 // The set timer of data collection (paper Appendix): a transient countdown (~15 s) until the
 // walking is steady, then the rating window (~60 s); after it, the time over is shown.
+// lock(reason) switches it off for good (a finished session has nothing to time).
 
 import { h } from "../dom.js";
 
@@ -24,14 +25,17 @@ export function phaseTimer(timing, { onPhase = () => {} } = {}) {
   let endsAt = 0;
   let began = 0;
   let tick = null;
+  let lockedBecause = "";
 
   function set(p, seconds) {
     phase = p;
     began = Date.now();
     endsAt = began + seconds * 1000;
     el.className = `timer-box timer-${p}`;
-    label.textContent = LABEL[p];
+    label.textContent = lockedBecause || LABEL[p];
     startBtn.textContent = { idle: `Start set (${timing.transient_s} s transient)`, transient: "Skip transient", rating: "Restart set", over: "Restart set" }[p];
+    startBtn.disabled = Boolean(lockedBecause);
+    startBtn.title = lockedBecause;
     onPhase(p);
     paint();
   }
@@ -57,6 +61,7 @@ export function phaseTimer(timing, { onPhase = () => {} } = {}) {
     progress.setAttribute("aria-valuenow", String(Math.round(frac * 100)));
   }
   function advance() {
+    if (lockedBecause) return;
     clearInterval(tick);
     tick = setInterval(paint, 250);
     if (phase === "transient") set("rating", timing.rating_window_s);
@@ -70,6 +75,11 @@ export function phaseTimer(timing, { onPhase = () => {} } = {}) {
       clearInterval(tick);
       tick = null;
       set("idle", 0);
+    },
+    /** Switch the timer off: Start set disabled, `reason` shown in place of the phase. */
+    lock(reason) {
+      lockedBecause = reason;
+      this.reset();
     },
   };
 }

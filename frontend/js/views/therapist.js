@@ -109,11 +109,12 @@ async function mountSession(root, ctx, sessionId) {
   const setTitle = h("h2", { id: "set-title" });
   const setNote = h("p.small.muted");
   const targets = settingsTable(meta, { caption: "Target settings of this set", valueHeading: "Target", compact: true });
-  const timer = phaseTimer(meta.timing, { onPhase: (phase) => pads.setDisabled(closed || phase === "transient") });
+  const timer = phaseTimer(meta.timing, { onPhase: (phase) => { pads.setDisabled(closed || phase === "transient"); updateSave(); } });
   const saveBtn = h("button.primary.big", { type: "button", disabled: true, onclick: () => save() }, "Save ratings");
+  const saveLock = h("p.small.muted", { hidden: true, "data-testid": "save-lock" });
   const nextBtn = h("button.big", { type: "button", disabled: true, onclick: () => next() }, "Next set →");
   const saveNote = h("p.small", { "aria-live": "polite", "data-testid": "save-note" });
-  const pads = ratingPads(meta, { idPrefix: "cpad", onChange: () => { saveBtn.disabled = closed || !pads.complete(); } });
+  const pads = ratingPads(meta, { idPrefix: "cpad", onChange: () => updateSave() });
   const plot = jointPlot(meta, { emptyTitle: "No live signal yet", emptyDetail: "Switch on the virtual patient to walk this set on the virtual Lokomat, or upload the robot's recording to the condition." });
   // the virtual patient: walks the selected set, streams live angles, stores the recording
   let walkStream = null;
@@ -131,9 +132,19 @@ async function mountSession(root, ctx, sessionId) {
         h("section.card", { "aria-labelledby": "pads-title" }, h("h2", { id: "pads-title" }, "Rate the four phases"),
           closed ? h("p.form-error", `This session is ${session.status}; ratings are closed.`) : null,
           h("p.small.muted", "Blinded: you see only your own ratings; other raters' ratings stay hidden."),
-          pads.el, h("div.row", saveBtn, nextBtn), saveNote, padsHelp(), h("p.kbd-help", h("kbd", "Enter"), " save · ", h("kbd", "N"), " next set · ", h("kbd", "Space"), " start set / skip transient"))),
+          pads.el, h("div.row", saveBtn, nextBtn), saveLock, saveNote, padsHelp(), h("p.kbd-help", h("kbd", "Enter"), " save · ", h("kbd", "N"), " next set · ", h("kbd", "Space"), " start set / skip transient"))),
       h("section.card", { "aria-labelledby": "cplot-title" }, h("h2", { id: "cplot-title" }, "Joint angles"),
         closed ? null : h("div.row", walkBtn, walkSpeed), walkNote, plot.el))));
+
+  // Save follows the pads: locked during the transient (the walking is not steady yet)
+  function updateSave() {
+    const transient = !closed && timer.phase === "transient";
+    saveBtn.disabled = closed || transient || !pads.complete();
+    const why = transient ? "Saving opens with the rating window: wait for the countdown, or press Skip transient." : "";
+    saveBtn.title = why;
+    saveLock.textContent = why;
+    saveLock.hidden = !why;
+  }
 
   async function walkSelected() {
     const set = protocol.sets.find((x) => x.set === selected);
@@ -191,14 +202,14 @@ async function mountSession(root, ctx, sessionId) {
     setNote.textContent = notes.join(" ");
     targets.update(set.target, { compare: ipg, bounds: subject.safety_bounds, fixedValues: set.target });
     pads.reset();
-    saveBtn.disabled = true;
+    updateSave();
     nextBtn.disabled = !set.complete;
     saveNote.textContent = set.complete ? "You rated this set already; saving again corrects your ratings." : "";
     if (set.phases_rated.length) {
       try {
         const mine = await api.get(`/conditions/${set.condition_id}/ratings`);
         if (selected === set.set) pads.set(Object.fromEntries(mine.mine.map((r) => [r.phase, r.value])));
-        saveBtn.disabled = closed || !pads.complete();
+        updateSave();
       } catch {
         // the pads stay empty; rating again corrects
       }
@@ -233,12 +244,12 @@ async function mountSession(root, ctx, sessionId) {
     } catch (err) {
       saveNote.textContent = "";
       toastError(err, "Ratings not saved");
-      saveBtn.disabled = closed || !pads.complete();
+      updateSave();
       return;
     }
     // saved: N works from the moment the note says so, also while the list is re-read
     saveNote.textContent = `✓ Saved set ${set.set}: HS ${values.HS} · MS ${values.MS} · TO ${values.TO} · MSW ${values.MSW}`;
-    saveBtn.disabled = closed || !pads.complete();
+    updateSave();
     nextBtn.disabled = false;
     nextBtn.focus();
     try {
@@ -268,6 +279,7 @@ async function mountSession(root, ctx, sessionId) {
     else if (e.key === " " && !(document.activeElement instanceof HTMLButtonElement)) { e.preventDefault(); timer.advance(); }
   };
   document.addEventListener("keydown", onKey);
+  if (closed) timer.lock(`This session is ${session.status}: there are no sets left to time.`);
   renderList();
   renderSet();
   pads.setDisabled(closed);
