@@ -121,3 +121,17 @@ def eventually(read, check, timeout_s: float = 10.0):  # type: ignore[no-untyped
         time.sleep(0.2)
         value = read()
     return value
+
+
+def new_table8_session(page) -> int:  # type: ignore[no-untyped-def]
+    """As the signed-in therapist: open the first subject, start a Table VIII session, wait for
+    set 1; returns the session id."""
+    import re
+
+    from playwright.sync_api import expect
+
+    page.locator(".subject-btn").first.click()
+    page.get_by_role("button", name="Start Table VIII session").click()
+    page.wait_for_url(re.compile(r"#/collect/session/\d+$"))
+    expect(page.get_by_role("heading", name=re.compile(r"^Set 1 of 32"))).to_be_visible()
+    return int(page.url.rsplit("/", 1)[1])

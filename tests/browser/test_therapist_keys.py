@@ -9,21 +9,14 @@ import re
 import pytest
 from playwright.sync_api import expect
 
-from tests.browser.conftest import sign_in
+from tests.browser.conftest import new_table8_session, sign_in
 
 pytestmark = pytest.mark.browser
 
 
-def _new_session(page) -> None:  # type: ignore[no-untyped-def]
-    page.locator(".subject-btn").first.click()
-    page.get_by_role("button", name="Start Table VIII session").click()
-    page.wait_for_url(re.compile(r"#/collect/session/\d+$"))
-    expect(page.get_by_role("heading", name=re.compile(r"^Set 1 of 32"))).to_be_visible()
-
-
 def test_enter_saves_after_the_timer_and_pads_were_clicked(app_server, page) -> None:  # type: ignore[no-untyped-def]
     sign_in(page, app_server, "therapist")
-    _new_session(page)
+    new_table8_session(page)
 
     # set 1: the timer by mouse, the pads by keys, then Enter
     page.get_by_role("button", name=re.compile(r"^Start set")).click()
@@ -50,7 +43,7 @@ def test_enter_saves_after_the_timer_and_pads_were_clicked(app_server, page) -> 
 def test_keyboard_activation_of_the_timer_keeps_its_focus(app_server, page) -> None:  # type: ignore[no-untyped-def]
     """Only a pointer click hands the keys back to the page; Tab + Space stays on the button."""
     sign_in(page, app_server, "therapist")
-    _new_session(page)
+    new_table8_session(page)
     start = page.get_by_role("button", name=re.compile(r"^Start set"))
     start.focus()
     page.keyboard.press("Space")

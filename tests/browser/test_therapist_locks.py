@@ -10,22 +10,14 @@ import re
 import pytest
 from playwright.sync_api import expect
 
-from tests.browser.conftest import eventually, query, sign_in
+from tests.browser.conftest import eventually, new_table8_session, query, sign_in
 
 pytestmark = pytest.mark.browser
 
 
-def _new_session(page) -> int:  # type: ignore[no-untyped-def]
-    page.locator(".subject-btn").first.click()
-    page.get_by_role("button", name="Start Table VIII session").click()
-    page.wait_for_url(re.compile(r"#/collect/session/\d+$"))
-    expect(page.get_by_role("heading", name=re.compile(r"^Set 1 of 32"))).to_be_visible()
-    return int(page.url.rsplit("/", 1)[1])
-
-
 def test_save_is_locked_during_the_transient(app_server, page) -> None:  # type: ignore[no-untyped-def]
     sign_in(page, app_server, "therapist")
-    session_id = _new_session(page)
+    session_id = new_table8_session(page)
     save = page.get_by_role("button", name="Save ratings")
     lock = page.get_by_test_id("save-lock")
     for key in "2wdz":  # rated before the set was started
@@ -59,7 +51,7 @@ def test_save_is_locked_during_the_transient(app_server, page) -> None:  # type:
 
 def test_a_finished_session_has_no_set_timer(app_server, page) -> None:  # type: ignore[no-untyped-def]
     sign_in(page, app_server, "therapist")
-    session_id = _new_session(page)
+    session_id = new_table8_session(page)
     csrf = page.evaluate("document.cookie.match(/(?:^|;\\s*)gaitloop_csrf=([^;]*)/)[1]")
     res = page.request.patch(f"{app_server.url}/api/v1/sessions/{session_id}",
                              data={"status": "finished"}, headers={"X-CSRF-Token": csrf})
