@@ -26,7 +26,8 @@ RENDER = """async (recs) => {
     const conf = card.el.querySelector('[data-testid="rec-confidence"]');
     out.push({ dir: dir ? dir.textContent : null, conf: conf ? conf.textContent : null,
                unsure: conf ? conf.dataset.unsure : null,
-               apply: card.el.querySelector('#apply-rec').textContent });
+               apply: card.el.querySelector('#apply-rec').textContent,
+               text: card.el.textContent });
   }
   card.el.remove();
   return out;
@@ -49,6 +50,7 @@ def test_forward_card_shows_steps_and_how_sure_the_ensemble_is(app_server, page)
         _rec(setting="knee_rom", direction=-1, **{"from": 62.0, "to": 59.0}, confidence=0.0, unsure=True),
         _rec(setting="knee_rom", direction=1, **{"from": 41.0, "to": 44.0}, strategy="paper"),
         _rec(setting=None, direction=0, stop=True, reason="converged", confidence=0.25, unsure=True),
+        _rec(setting=None, direction=0, stop=True, reason="converged", strategy="paper"),
     ]
     shown = page.evaluate(RENDER, recs)
     assert shown[0]["dir"] == "▼ decrease by 2 steps (s5↓)"
@@ -59,5 +61,7 @@ def test_forward_card_shows_steps_and_how_sure_the_ensemble_is(app_server, page)
     assert shown[1]["conf"] == "? Unsure: only 0 % of the ensemble agree. Judge it yourself."
     assert shown[2]["dir"] == "▲ increase by one step (s3↑)"
     assert shown[2]["conf"] is None  # the paper's law has no ensemble
+    # ... and nothing stands in for the missing line (the DOM printed "null" there)
+    assert "null" not in shown[2]["text"] and "null" not in shown[4]["text"]
     assert shown[3]["dir"] is None and shown[3]["unsure"] == "true"  # a stop the ensemble doubts
     assert shown[3]["conf"] == "? Unsure: only 25 % of the ensemble agree. Judge it yourself."

@@ -2,7 +2,7 @@
 // reached"), predicted rewards per phase, ✓ / ✗ / ? with an optional reason, apply, apply a
 // different change, and the therapist's "physiological gait reached".
 
-import { h } from "../dom.js";
+import { clear, h } from "../dom.js";
 import { arrow, fmtValue, specOf } from "../meta.js";
 import { settingsEditor } from "./settings-editor.js";
 import { ANSWER } from "./timeline.js";
@@ -104,7 +104,7 @@ export function recCard(meta, handlers) {
       applyBtn.disabled = true;
       applyBtn.textContent = "Nothing to apply";
       const [title, detail] = STOP_TEXT[rec.reason] || STOP_TEXT.converged;
-      body.replaceChildren(h("p.rec-stop", { "data-testid": "rec-text", dataset: { reason: rec.reason || "converged" } }, title),
+      clear(body, h("p.rec-stop", { "data-testid": "rec-text", dataset: { reason: rec.reason || "converged" } }, title),
         h("p.muted", detail), confidenceLine(rec), rewards,
         h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
       return;
@@ -118,7 +118,9 @@ export function recCard(meta, handlers) {
     const applied = step.applied_settings !== null && step.applied_settings !== undefined;
     applyBtn.disabled = applied;
     applyBtn.textContent = applied ? "Applied" : `Apply ${spec.label} ${fmtValue(spec, to)}`;
-    body.replaceChildren(
+    // clear() skips the null confidence line of strategies without an ensemble (the DOM's own
+    // replaceChildren would print "null")
+    clear(body,
       h("p.rec-main", { "data-testid": "rec-text" }, `${spec.label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`),
       h("p.rec-dir", `${arrow(rec.direction)} ${up ? "increase" : "decrease"} by ${steps === 1 ? "one step" : `${steps} steps`} (${spec.symbol}${up ? "↑" : "↓"})`),
       confidenceLine(rec), rewards, h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
