@@ -18,7 +18,7 @@ from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, StudySession, Subject
 from gaitloop.services.audit import Actor, record
 from gaitloop.services.errors import ServiceError
-from gaitloop.services.protocols import PROTOCOLS, deviation_label, plan_table8
+from gaitloop.services.protocols import PROTOCOLS, deviation_label, plan_protocol
 from gaitloop.services.subjects import bounds_of
 
 __all__ = [
@@ -81,11 +81,14 @@ def create_session(
     ipg_settings: Mapping[str, float] | None = None,
     fixed_settings: Mapping[str, float] | None = None,
     hardware_notes: str = "",
+    seed: int | None = None,
 ) -> StudySession:
-    """Open a session; with ``protocol="table8"`` its 32 planned conditions are created too.
+    """Open a session; with ``protocol`` (``"table8"`` or ``"multi_deviation"``) its 32 planned
+    conditions are created too.
 
     The protocol is planned relative to ``ipg_settings`` or, when not given, the subject's
-    stored physiological settings (one of the two is required).
+    stored physiological settings (one of the two is required). ``seed`` (multi_deviation only,
+    default 0) seeds the design together with the subject code, so the plan is reproducible.
     """
     fixed = check_fixed(fixed_settings)
     bounds = bounds_of(subject)
@@ -101,6 +104,8 @@ def create_session(
                                "protocol")
         if kind != "data_collection":
             raise SessionError("a protocol belongs to a data_collection session", "protocol")
+        if seed is not None and protocol != "multi_deviation":
+            raise SessionError("seed applies to the multi_deviation protocol only", "seed")
         ipg = ipg or subject.physiological_settings
         if ipg is None:
             raise SessionError("the protocol is relative to the IPG: give ipg_settings or store "
@@ -112,8 +117,10 @@ def create_session(
     db.add(session)
     db.flush()
     record(db, actor, "session.create", "session", session.id, after=session_snapshot(session))
-    if protocol == "table8" and ipg is not None:
-        for planned in plan_table8(ipg, subject.weight_kg, bounds):
+    if protocol is not None and ipg is not None:
+        plan = plan_protocol(protocol, ipg, subject.weight_kg, bounds, code=subject.code,
+                             seed=seed)
+        for planned in plan:
             cond = Condition(
                 session_id=session.id, index=planned.number,
                 settings={**planned.settings, **fixed}, protocol_set=planned.number,
@@ -122,7 +129,8 @@ def create_session(
             db.add(cond)
         db.flush()
         record(db, actor, "session.plan", "session", session.id,
-               after={"protocol": protocol, "conditions": 32, "ipg_settings": ipg})
+               after={"protocol": protocol, "conditions": len(plan), "ipg_settings": ipg,
+                      **({"seed": seed or 0} if protocol == "multi_deviation" else {})})
     return session
 
 

@@ -17,6 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gaitloop.core.protocol_designs import (
+    MULTI_DEVIATION_SETTINGS,
+    MULTI_DEVIATION_STEPS,
+    multi_deviation_design,
+    multi_deviation_rng,
+)
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS
 
 from .physiology import IDX, ipg_settings
@@ -140,12 +146,6 @@ def space_filling_protocol(subject: Subject, n_sets: int = 32, seed: int = 0) ->
     return out
 
 
-# Multi-setting deviations of the size seen in closed-loop trials (issue 9, round 5): each set
-# moves 2–4 randomly chosen settings by 1–3 device grid steps each (BWS: 5-kg steps).
-MULTI_DEVIATION_SETTINGS: tuple[int, int] = (2, 4)
-MULTI_DEVIATION_STEPS: tuple[int, int] = (1, 3)
-
-
 def multi_deviation_protocol(
     subject: Subject,
     n_sets: int = 32,
@@ -162,7 +162,8 @@ def multi_deviation_protocol(
     each (uniform per setting, random sign; BWS in 5-kg device steps). A sign whose value would leave the device range (or ``bounds``, physical (7,) lo/hi
     arrays, e.g. a subject's limits) is flipped; if both signs leave it, the magnitude is reduced
     until one fits (the IPG itself is inside). Seeded per subject code, like
-    :func:`space_filling_protocol`. Same number of walks (and time) as Table VIII by default.
+    :func:`space_filling_protocol`; the design itself is
+    :func:`gaitloop.core.protocol_designs.multi_deviation_design`. Same number of walks (and time) as Table VIII by default.
 
     Nothing here is derived from :data:`SCENARIOS`: it is a generic random design around the
     subject's initial settings that a clinic can run (every set is a few clicks from the IPG).
@@ -173,31 +174,22 @@ def multi_deviation_protocol(
         :func:`apply_deviation` reproduces the settings) and ``set.group`` is
         ``"multi_deviation"``.
     """
-    code_seed = int.from_bytes(subject.code.encode()[-4:].rjust(4, b"\0"), "little")
-    rng = np.random.default_rng([seed, code_seed, 5])
     ipg = ipg_settings(subject)
     lo = np.array([s.lo for s in SETTINGS])
     hi = np.array([s.hi for s in SETTINGS])
     if bounds is not None:
         lo, hi = np.maximum(lo, bounds[0]), np.minimum(hi, bounds[1])
+    design = multi_deviation_design(ipg, lo, hi, n_sets, multi_deviation_rng(subject.code, seed),
+                                    n_settings=n_settings, n_steps=n_steps)
     out = [(ProtocolSet(1, "initial", {}), ipg.copy())]
-    for n in range(2, n_sets + 1):
-        k = int(rng.integers(n_settings[0], n_settings[1] + 1))
-        chosen = sorted(rng.choice(len(SETTINGS), size=k, replace=False).tolist())
+    for n, targets in enumerate(design, start=2):
         u = ipg.copy()
         dev: dict[str, float] = {}
-        for i in chosen:
-            spec = SETTINGS[i]
-            m = int(rng.integers(n_steps[0], n_steps[1] + 1))
-            sign = 1 if rng.random() < 0.5 else -1
-            for mag in range(m, 0, -1):
-                fits = [sg for sg in (sign, -sign)
-                        if lo[i] - 1e-9 <= ipg[i] + sg * mag * spec.step <= hi[i] + 1e-9]
-                if fits:
-                    u[i] = spec.snap(ipg[i] + fits[0] * mag * spec.step)
-                    d = float(u[i] - ipg[i])
-                    dev[spec.key] = d * 100.0 / subject.mass_kg if spec.key == "bws" else round(d, spec.decimals)
-                    break
+        for key, value in targets.items():
+            i = IDX[key]
+            u[i] = value
+            d = float(u[i] - ipg[i])
+            dev[key] = d * 100.0 / subject.mass_kg if key == "bws" else round(d, SETTINGS[i].decimals)
         out.append((ProtocolSet(n, "multi_deviation", dev), u))
     return out
 

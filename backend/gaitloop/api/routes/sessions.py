@@ -69,13 +69,14 @@ def session_out(db: Session, s: StudySession, with_conditions: bool = False) -> 
 @router.post("/sessions", response_model=SessionOut, status_code=201, summary="Open a session")
 def create_session(body: SessionIn, principal: Principal = Depends(writer),
                    db: Session = Depends(get_db, scope="function")) -> SessionOut:
-    """Open a session for a subject; ``protocol: "table8"`` plans its 32 conditions."""
+    """Open a session for a subject; ``protocol: "table8"`` (the paper's Table VIII) or
+    ``"multi_deviation"`` (seeded by ``seed`` and the subject code) plans its 32 conditions."""
     subject = get_subject_or_404(db, body.subject_id)
     try:
         s = session_service.create_session(
             db, principal, subject, kind=body.kind, protocol=body.protocol,
             ipg_settings=body.ipg_settings, fixed_settings=body.fixed_settings,
-            hardware_notes=body.hardware_notes,
+            hardware_notes=body.hardware_notes, seed=body.seed,
         )
     except SessionError as exc:
         raise service_error(exc) from None

@@ -23,8 +23,12 @@ class SessionIn(BaseModel):
 
     subject_id: int
     kind: Literal["data_collection", "closed_loop"]
-    protocol: Literal["table8"] | None = Field(
-        None, description="plan the 32 Table VIII conditions relative to the IPG")
+    protocol: Literal["table8", "multi_deviation"] | None = Field(
+        None, description="plan 32 conditions relative to the IPG: the paper's Table VIII, or "
+        "multi_deviation (sets 2–32 each move 2–4 random settings by 1–3 grid steps)")
+    seed: int | None = Field(
+        None, ge=0, lt=2**32, description="multi_deviation only: the design seed (default 0); "
+        "with the subject code it fixes the plan")
     ipg_settings: dict[str, float] | None = Field(
         None, description="the IPG (seven adapted settings); default: the subject's")
     fixed_settings: dict[str, float] | None = Field(
