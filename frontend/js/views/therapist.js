@@ -1,5 +1,5 @@
-// Therapist — data collection (paper Appendix, Table VIII): pick or register a subject, start a
-// session of 32 sets relative to the subject's IPG, and rate each set's four phases after the
+// Therapist — data collection (paper Appendix, Table VIII; optional multi_deviation protocol): pick
+// or register a subject, start a session of 32 sets relative to the subject's IPG, and rate each set's four phases after the
 // transient. Routes: #/collect, #/collect/subject/<id>, #/collect/session/<id>.
 
 import { api, describe, sendReliably } from "../api.js";
@@ -52,13 +52,24 @@ async function mountSubject(root, ctx, subjectId) {
   const ipg = settingsEditor(meta, subject.physiological_settings || {}, { bounds: subject.safety_bounds, idPrefix: "ipg" });
   const notes = h("textarea", { id: "hardware-notes", rows: 2, maxlength: 4000, placeholder: "e.g. strap sizes, cuff positions" });
   const error = h("p.form-error", { role: "alert" });
+  const PROTOCOLS = { table8: "Table VIII", multi_deviation: "multi_deviation" };
   const start = h("button.primary.big", { type: "submit" }, "Start Table VIII session");
+  const protoNote = h("p.small.muted", { id: "protocol-note", "data-testid": "protocol-note" });
+  const describeProto = () => {
+    start.textContent = `Start ${PROTOCOLS[protoSel.value]} session`;
+    protoNote.textContent = protoSel.value === "multi_deviation"
+      ? "Optional: set 1 is the IPG; sets 2–32 each move 2–4 random settings by 1–3 device steps, inside the range and the safety bounds (drawn from the subject code, so the same plan every time). For training the forward recommender."
+      : "The paper's protocol: one or two settings at a time, by fixed amounts.";
+  };
+  const protoSel = h("select", { id: "session-protocol", name: "protocol", "aria-describedby": "protocol-note", onchange: () => describeProto() },
+    Object.entries(PROTOCOLS).map(([value, label]) => h("option", { value, selected: value === "table8" }, label)));
+  describeProto();
   const form = h("form.card.stack", { "aria-labelledby": "new-session-title", onsubmit: async (e) => {
     e.preventDefault();
     error.textContent = "";
     start.disabled = true;
     try {
-      const s = await api.post("/sessions", { subject_id: subject.id, kind: "data_collection", protocol: "table8", ipg_settings: ipg.values(), hardware_notes: notes.value });
+      const s = await api.post("/sessions", { subject_id: subject.id, kind: "data_collection", protocol: protoSel.value, ipg_settings: ipg.values(), hardware_notes: notes.value });
       ctx.navigate(`#/collect/session/${s.id}`);
     } catch (err) {
       error.textContent = describe(err);
@@ -67,7 +78,8 @@ async function mountSubject(root, ctx, subjectId) {
     }
   } },
   h("h2", { id: "new-session-title" }, "New data-collection session"),
-  h("p.muted", "The 32 sets of Table VIII are planned relative to the initial physiological gait (IPG): the settings at which you rated all four phases 3."),
+  h("p.muted", "The 32 sets of the protocol (Table VIII by default) are planned relative to the initial physiological gait (IPG): the settings at which you rated all four phases 3."),
+  h("label", { for: "session-protocol" }, "Protocol"), protoSel, protoNote,
   h("h3", "IPG settings"), subject.physiological_settings ? null : h("p.form-error", "The IPG of this subject is not recorded: tune it on the robot and enter it here."),
   ipg.el, h("label", { for: "hardware-notes" }, "Hardware notes (optional)"), notes, error, start);
   const list = sessions.length
@@ -103,7 +115,7 @@ async function mountSession(root, ctx, sessionId) {
     return diffs.length ? diffs.join(", ") : "IPG";
   };
   const progressText = h("span");
-  const head = h("div.trial-bar", h("span.title", `Session ${session.id}`), h("span", `subject ${subject.code} · Table VIII`), h("span.spacer"), progressText,
+  const head = h("div.trial-bar", h("span.title", `Session ${session.id}`), h("span", `subject ${subject.code} · ${session.protocol === "multi_deviation" ? "multi_deviation" : "Table VIII"}`), h("span.spacer"), progressText,
     h("a.button", { href: `#/collect/subject/${subject.id}` }, "Subject & sessions"));
   const listEl = h("ol.set-list", { "aria-label": "Protocol sets" });
   const setTitle = h("h2", { id: "set-title" });
