@@ -63,6 +63,16 @@ def screenshot(page, name: str) -> Path:  # type: ignore[no-untyped-def]
 
 API = "/api/v1"
 
+# The start of a page.evaluate body that mounts a recommendation card on its own, with no-op
+# handlers: ``meta`` and ``card`` are in scope after it.
+MOUNT_REC_CARD = """
+  const { loadMeta } = await import('/js/meta.js');
+  const { recCard } = await import('/js/components/rec-card.js');
+  const meta = await loadMeta();
+  const noop = () => {};
+  const card = recCard(meta, { onAnswer: noop, onApply: noop, onApplyOther: noop, onPhysiological: noop });
+  document.body.append(card.el);"""
+
 
 @pytest.fixture(scope="session")
 def app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:

@@ -8,7 +8,7 @@ import re
 import pytest
 from playwright.sync_api import expect
 
-from tests.browser.conftest import eventually, query, screenshot, sign_in
+from tests.browser.conftest import MOUNT_REC_CARD, eventually, query, screenshot, sign_in
 
 pytestmark = pytest.mark.browser
 
@@ -158,13 +158,7 @@ def test_a_stop_says_why_the_strategy_stopped(app_server, page) -> None:  # type
     """The card's stop text follows ``Recommendation.reason`` (core.control): only a converged
     stop claims a physiological gait."""
     sign_in(page, app_server, "clinician")
-    shown = page.evaluate("""async () => {
-      const { loadMeta } = await import('/js/meta.js');
-      const { recCard } = await import('/js/components/rec-card.js');
-      const meta = await loadMeta();
-      const noop = () => {};
-      const card = recCard(meta, { onAnswer: noop, onApply: noop, onApplyOther: noop, onPhysiological: noop });
-      document.body.append(card.el);
+    shown = page.evaluate("""async () => {""" + MOUNT_REC_CARD + """
       const out = {};
       for (const reason of ['converged', 'blocked', 'unsure', undefined]) {
         const rec = { stop: true, setting: null, reason, strategy: 'forward', model_version: 1,

@@ -7,17 +7,11 @@ from __future__ import annotations
 
 import pytest
 
-from tests.browser.conftest import sign_in
+from tests.browser.conftest import MOUNT_REC_CARD, sign_in
 
 pytestmark = pytest.mark.browser
 
-RENDER = """async (recs) => {
-  const { loadMeta } = await import('/js/meta.js');
-  const { recCard } = await import('/js/components/rec-card.js');
-  const meta = await loadMeta();
-  const noop = () => {};
-  const card = recCard(meta, { onAnswer: noop, onApply: noop, onApplyOther: noop, onPhysiological: noop });
-  document.body.append(card.el);
+RENDER = """async (recs) => {""" + MOUNT_REC_CARD + """
   const out = [];
   for (const rec of recs) {
     card.update({ state: 'running', current_settings: {}, subject: {},

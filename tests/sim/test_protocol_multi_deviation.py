@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gaitloop.core.settings import SETTINGS
+from gaitloop.core.settings import SETTING_HI, SETTING_LO, SETTING_STEPS, SETTINGS
 from gaitloop.sim.physiology import ipg_settings
 from gaitloop.sim.protocols import (
     PROTOCOLS,
@@ -15,9 +15,7 @@ from gaitloop.sim.protocols import (
 )
 from gaitloop.sim.subjects import sample_subjects
 
-STEP = np.array([s.step for s in SETTINGS])
-LO = np.array([s.lo for s in SETTINGS])
-HI = np.array([s.hi for s in SETTINGS])
+STEP, LO, HI = SETTING_STEPS, SETTING_LO, SETTING_HI
 
 
 @pytest.fixture(scope="module")

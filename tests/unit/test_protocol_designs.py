@@ -9,11 +9,9 @@ from gaitloop.core.protocol_designs import (
     multi_deviation_design,
     multi_deviation_rng,
 )
-from gaitloop.core.settings import SETTING_KEYS, SETTINGS
+from gaitloop.core.settings import SETTING_HI, SETTING_KEYS, SETTING_LO, SETTING_STEPS, SETTINGS
 
-STEP = np.array([s.step for s in SETTINGS])
-LO = np.array([s.lo for s in SETTINGS])
-HI = np.array([s.hi for s in SETTINGS])
+STEP, LO, HI = SETTING_STEPS, SETTING_LO, SETTING_HI
 IPG = np.array([41.0, 3.0, 59.0, 2.0, 2.0, 0.6, 25.0])
 
 

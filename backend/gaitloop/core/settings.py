@@ -16,7 +16,10 @@ __all__ = [
     "FIXED_SETTINGS",
     "N_SETTINGS",
     "SETTINGS",
+    "SETTING_HI",
     "SETTING_KEYS",
+    "SETTING_LO",
+    "SETTING_STEPS",
     "SettingSpec",
     "SettingsError",
     "as_array",
@@ -102,7 +105,11 @@ FIXED_SETTINGS: tuple[SettingSpec, ...] = (
 FIXED_DEFAULTS: dict[str, float] = {"guidance_force": 100.0, "pelvic": 0.0}
 
 _BY_KEY = {s.key: s for s in SETTINGS + FIXED_SETTINGS}
-_LO = np.array([s.lo for s in SETTINGS])
+# (7,) physical device range and grid step of the adapted settings, in SETTINGS order
+SETTING_LO = np.array([s.lo for s in SETTINGS])
+SETTING_HI = np.array([s.hi for s in SETTINGS])
+SETTING_STEPS = np.array([s.step for s in SETTINGS])
+_LO = SETTING_LO
 _SPAN = np.array([s.span for s in SETTINGS])
 
 

@@ -20,10 +20,11 @@ import numpy as np
 from gaitloop.core.protocol_designs import (
     MULTI_DEVIATION_SETTINGS,
     MULTI_DEVIATION_STEPS,
+    code_seed,
     multi_deviation_design,
     multi_deviation_rng,
 )
-from gaitloop.core.settings import SETTING_KEYS, SETTINGS
+from gaitloop.core.settings import SETTING_HI, SETTING_KEYS, SETTING_LO, SETTINGS
 
 from .physiology import IDX, ipg_settings
 from .subjects import Subject
@@ -134,8 +135,8 @@ def space_filling_protocol(subject: Subject, n_sets: int = 32, seed: int = 0) ->
     Same number of walks (and time) as Table VIII."""
     from scipy.stats import qmc
 
-    code_seed = int.from_bytes(subject.code.encode()[-4:].rjust(4, b"\0"), "little")
-    sob = qmc.Sobol(len(SETTING_KEYS), scramble=True, seed=np.random.default_rng([seed, code_seed]))
+    sob = qmc.Sobol(len(SETTING_KEYS), scramble=True,
+                    seed=np.random.default_rng([seed, code_seed(subject.code)]))
     pts = sob.random(1 << max(0, (n_sets - 1 - 1).bit_length()))[: n_sets - 1]
     ipg = ipg_settings(subject)
     out = [(ProtocolSet(1, "initial", {}), apply_deviation(ipg, {}, subject.mass_kg))]
@@ -159,11 +160,12 @@ def multi_deviation_protocol(
 
     Set 1 is the IPG; in each of sets 2..n_sets, k ∈ [n_settings] settings (uniform, chosen
     without replacement among the seven) deviate from the IPG by m ∈ [n_steps] device grid steps
-    each (uniform per setting, random sign; BWS in 5-kg device steps). A sign whose value would leave the device range (or ``bounds``, physical (7,) lo/hi
-    arrays, e.g. a subject's limits) is flipped; if both signs leave it, the magnitude is reduced
-    until one fits (the IPG itself is inside). Seeded per subject code, like
-    :func:`space_filling_protocol`; the design itself is
-    :func:`gaitloop.core.protocol_designs.multi_deviation_design`. Same number of walks (and time) as Table VIII by default.
+    each (uniform per setting, random sign; BWS in 5-kg device steps). A sign whose value would
+    leave the device range (or ``bounds``, physical (7,) lo/hi arrays, e.g. a subject's limits)
+    is flipped; if both signs leave it, the magnitude is reduced until one fits (the IPG itself
+    is inside). Seeded per subject code, like :func:`space_filling_protocol`; the design itself
+    is :func:`gaitloop.core.protocol_designs.multi_deviation_design`. Same number of walks (and
+    time) as Table VIII by default.
 
     Nothing here is derived from :data:`SCENARIOS`: it is a generic random design around the
     subject's initial settings that a clinic can run (every set is a few clicks from the IPG).
@@ -175,8 +177,7 @@ def multi_deviation_protocol(
         ``"multi_deviation"``.
     """
     ipg = ipg_settings(subject)
-    lo = np.array([s.lo for s in SETTINGS])
-    hi = np.array([s.hi for s in SETTINGS])
+    lo, hi = SETTING_LO, SETTING_HI
     if bounds is not None:
         lo, hi = np.maximum(lo, bounds[0]), np.minimum(hi, bounds[1])
     design = multi_deviation_design(ipg, lo, hi, n_sets, multi_deviation_rng(subject.code, seed),
