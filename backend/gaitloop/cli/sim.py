@@ -121,6 +121,45 @@ def simulate_trials_cmd(
     typer.echo(json.dumps(result, indent=None if as_json else 2))
 
 
+@simulate_app.command("compare")
+def simulate_compare_cmd(
+    first: Path = typer.Argument(..., help="JSON output of one `simulate trials --json` run."),
+    second: Path = typer.Argument(..., help="JSON output of another run on the same trials."),
+    strategy: str = typer.Option("forward", "--strategy",
+                                 help="Strategy of FIRST to compare (forward, paper, heuristic, ...)."),
+    against: str | None = typer.Option(None, "--against",
+                                       help="Strategy of SECOND (default: the same as --strategy)."),
+) -> None:
+    """Paired comparison of two `simulate trials --json` runs on reached (trials reached by only
+    one of them, exact two-sided sign test). The runs must use the same --seed, --subjects,
+    --scenarios and --cap, so that each trial has the same subject, therapist and walks."""
+    from gaitloop.sim.pairing import paired_reached
+
+    def records(path: Path, name: str) -> list:
+        try:
+            run = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            typer.echo(f"error: cannot read {path}: {exc}", err=True)
+            raise typer.Exit(2) from None
+        per_trial = run.get("trials") if isinstance(run, dict) else None
+        if not isinstance(per_trial, dict):
+            typer.echo(f"error: {path} holds no per-trial records (written before they were kept?)",
+                       err=True)
+            raise typer.Exit(2)
+        if name not in per_trial:
+            typer.echo(f"error: {path} has no strategy {name!r} (has: {', '.join(per_trial)})", err=True)
+            raise typer.Exit(2)
+        return per_trial[name]
+
+    a, b = records(first, strategy), records(second, against or strategy)
+    try:
+        result = paired_reached(a, b)
+    except ValueError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(json.dumps(result))
+
+
 def _training_subjects(data: Path):
     """The simulated study's own virtual subjects (for tuning), or None when DATA is not a
     simulated study whose subjects can be regenerated from its seed."""

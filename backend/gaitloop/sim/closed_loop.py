@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .baselines import HeuristicRecommender, OracleRecommender
+from .pairing import trial_records
 from .protocols import SCENARIOS
 from .subjects import sample_subjects
 from .therapist import sample_raters
@@ -114,6 +115,8 @@ def run_study_trials(
     out["settings_chosen"] = {
         name: _setting_counts(tr) for name, tr in results.items()
     }
+    # one record per trial and strategy, so that two runs can be paired (sim.pairing)
+    out["trials"] = {name: trial_records(tr) for name, tr in results.items()}
     if recommender == "forward":
         thr = model.forward.config.unsure_below
         out["confidence"] = calibration(results["forward"], thr)
