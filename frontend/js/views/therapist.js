@@ -115,8 +115,11 @@ async function mountSession(root, ctx, sessionId) {
     return diffs.length ? diffs.join(", ") : "IPG";
   };
   const progressText = h("span");
+  // ending the session: a confirmation in place (what stays unrated is said before it is final)
+  const finishPanel = h("div.card.finish-panel", { hidden: true, role: "region", "aria-label": "Finish this session" });
+  const finishBtn = closed ? null : h("button", { type: "button", "aria-expanded": "false", onclick: () => askFinish() }, "Finish session…");
   const head = h("div.trial-bar", h("span.title", `Session ${session.id}`), h("span", `subject ${subject.code} · ${session.protocol === "multi_deviation" ? "multi_deviation" : "Table VIII"}`), h("span.spacer"), progressText,
-    h("a.button", { href: `#/collect/subject/${subject.id}` }, "Subject & sessions"));
+    finishBtn, h("a.button", { href: `#/collect/subject/${subject.id}` }, "Subject & sessions"));
   const listEl = h("ol.set-list", { "aria-label": "Protocol sets" });
   const setTitle = h("h2", { id: "set-title" });
   const setNote = h("p.small.muted");
@@ -135,7 +138,7 @@ async function mountSession(root, ctx, sessionId) {
     [1, 5, 20, 100].map((v) => h("option", { value: String(v) }, `${v}× real time`)));
   const walkBtn = h("button", { type: "button", "aria-pressed": "false", onclick: () => toggleWalk() }, "Walk on the virtual Lokomat");
 
-  root.append(head, h("div.collect-grid",
+  root.append(head, finishPanel, h("div.collect-grid",
     h("section.card", { "aria-labelledby": "sets-title" }, h("h2", { id: "sets-title" }, "32 sets"), listEl),
     h("div.stack",
       h("section.card", { "aria-labelledby": "set-title" }, setTitle, setNote, timer.el),
@@ -269,6 +272,35 @@ async function mountSession(root, ctx, sessionId) {
     } catch (err) {
       toastError(err, "Saved, but the set list could not be updated");
     }
+  }
+
+  function askFinish() {
+    const open = protocol.sets.filter((s) => !s.complete).length;
+    const total = protocol.sets.length;
+    const end = async (status) => {
+      for (const b of finishPanel.querySelectorAll("button")) b.disabled = true;
+      try {
+        await api.patch(`/sessions/${sessionId}`, { status });
+      } catch (err) {
+        toastError(err, `Session ${sessionId} was not ${status}`);
+        for (const b of finishPanel.querySelectorAll("button")) b.disabled = false;
+        return;
+      }
+      toast(`Session ${sessionId} ${status}: it takes no more ratings.`, "ok");
+      ctx.navigate(`#/collect/subject/${subject.id}`);
+    };
+    const cancel = () => { finishPanel.hidden = true; finishBtn.setAttribute("aria-expanded", "false"); finishBtn.focus(); };
+    clear(finishPanel,
+      h("p", { "data-testid": "finish-summary" }, open
+        ? `You have not rated ${open} of the ${total} sets. They stay unrated: a finished or aborted session takes no more ratings.`
+        : `You rated all ${total} sets. A finished session takes no more ratings.`),
+      h("div.row",
+        h("button.primary", { type: "button", onclick: () => end("finished") }, open ? `Finish with ${open} sets unrated` : "Finish session"),
+        open ? h("button.danger", { type: "button", onclick: () => end("aborted") }, "Abort session") : null,
+        h("button.ghost", { type: "button", onclick: cancel }, "Keep rating")));
+    finishPanel.hidden = false;
+    finishBtn.setAttribute("aria-expanded", "true");
+    finishPanel.querySelector("button").focus();
   }
 
   function next() {
