@@ -87,3 +87,31 @@ def test_bad_protocol_or_seed_is_422(therapist) -> None:  # type: ignore[no-unty
     assert post(protocol="multi_deviation", seed=-1).status_code == 422
     r = post(protocol="multi_deviation", kind="closed_loop")
     assert r.status_code == 422 and r.json()["error"]["field"] == "protocol"
+
+
+def test_study_export_names_each_sessions_protocol_and_plan(therapist, client_as) -> None:  # type: ignore[no-untyped-def]
+    import csv
+    import io
+    import json
+    import zipfile
+
+    subject = new_subject(therapist)
+    md = new_session(therapist, subject["id"], protocol="multi_deviation", seed=7)
+    t8 = new_session(therapist, subject["id"], protocol="table8")
+    res = client_as("researcher").get(f"{API}/study/export")
+    assert res.status_code == 200, res.text
+    with zipfile.ZipFile(io.BytesIO(res.content)) as zf:
+        sessions = list(csv.DictReader(io.StringIO(zf.read("sessions.csv").decode())))
+        conditions = list(csv.DictReader(io.StringIO(zf.read("conditions.csv").decode())))
+    mine = [s for s in sessions if s["subject"] == subject["code"]]
+    assert sorted(s["protocol"] for s in mine) == ["multi_deviation", "table8"]
+    by_session = {s["protocol"]: s["session"] for s in mine}
+    plans = {p: [json.loads(c["plan"]) for c in conditions if c["session"] == n]
+             for p, n in by_session.items()}
+    assert len(plans["multi_deviation"]) == len(plans["table8"]) == 32
+    assert all(p["protocol"] == "multi_deviation" and p["seed"] == 7 for p in plans["multi_deviation"])
+    assert all(p["protocol"] == "table8" and "seed" not in p for p in plans["table8"])
+    # the exported plan is the stored one, set by set
+    stored = [c["plan"] for c in _conds(therapist, md["id"])]
+    assert plans["multi_deviation"] == stored
+    assert [c["plan"] for c in _conds(therapist, t8["id"])] == plans["table8"]
