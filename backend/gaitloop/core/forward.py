@@ -39,7 +39,11 @@ largest gap (as many grid steps as the gap, up to ``max_steps``); within toleran
 reward utility below decides. Without an estimator in the bundle: the utility only. With
 ``ipg_body`` (round 4) the estimate also uses the subject's height and mass
 (``StepContext.height_m``/``mass_kg``) when the context has both and the bundle's estimator was
-fitted with them; otherwise the estimator without covariates.
+fitted with them; otherwise the estimator without covariates. With ``posterior`` (round 6,
+default off; :mod:`gaitloop.core.ipg_posterior`) the pooled estimate is the prior mean of a
+Bayesian update from every rated visit of the trial (an ordered-logit likelihood of the ratings
+on the deviation from the IPG in grid steps, fitted on the training study and stored in the
+bundle), and the strategy steps to the posterior MAP instead.
 
 Per-subject adaptation (:mod:`gaitloop.core.forward_adapt`, ``adapt``; only when the context
 carries the therapist's ratings): phases rated 3 earn nothing and pay ``keep_weight`` per unit of
@@ -87,6 +91,7 @@ from .forward_moves import (
     target_step,
 )
 from .ipg_model import IpgModel
+from .ipg_posterior import posterior_ipg, rated_visits
 from .phases import PHASES
 from .reward import RewardModel
 from .settings import N_SETTINGS, SETTING_KEYS, as_array, denormalise, normalise
@@ -250,11 +255,19 @@ class ForwardRecommender:
                   else estimate_bounds(ctx, 0))
 
         body = subject_body(ctx) if cfg.ipg_body else None
+        lik = bundle.posterior if cfg.posterior else None
+        rated = rated_visits(ctx) if lik is not None else []
+        if lik is not None:
+            sd = cfg.posterior_sd if cfg.posterior_sd is not None else lik.sd
+            sd = 1.0 if sd is None else sd
 
         def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
             if not cfg.target or ipg is None:
                 return None
             est = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best, body)
+            if lik is not None and rated:  # round 6: the posterior MAP given the trial's ratings
+                est = normalise(posterior_ipg(lik, denormalise(est), sd, rated,
+                                              weight=cfg.posterior_weight))
             strict = np.isfinite(lo) | np.isfinite(hi)
             if strict.any():
                 est = normalise(np.clip(denormalise(est), lo, hi))

@@ -22,8 +22,9 @@ from typing import Any
 import numpy as np
 
 from .ipg_model import IpgModel, fit_ipg
+from .ipg_posterior import RatingLikelihood, cross_fitted_sd, fit_rating_likelihood
 from .reward import RewardModel
-from .settings import N_SETTINGS, normalise
+from .settings import N_SETTINGS, SETTING_STEPS, denormalise, normalise
 
 __all__ = ["ForwardBundle", "ForwardConfig", "ForwardMember", "ForwardModel", "fit_forward",
            "train_forward"]
@@ -151,6 +152,13 @@ class ForwardConfig:
     # walk back to the trial's best-rated visit (one setting per adaptation) while the current
     # ratings sum is ≥ return_drop below the best one (0: off)
     return_drop: int = 0
+    # round 6 (core.ipg_posterior): replace the pooled IPG estimate by its posterior MAP given
+    # every rated visit of the trial (prior N(estimate, posterior_sd²) per setting, in grid
+    # steps; None: the cross-fitted sd stored with the bundle's likelihood); needs a bundle
+    # with ``posterior`` (off, or without it: the pooled estimate, as before round 6)
+    posterior: bool = False
+    posterior_sd: float | None = None
+    posterior_weight: float = 1.0  # weight of the ratings' log-likelihood (1: as fitted)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -201,6 +209,8 @@ class ForwardBundle:
     rewards: tuple[RewardModel, ...] | None = None  # own reward models (None: the model's)
     levels: int | None = None  # their rating scale S (None: the model's)
     ipg: IpgModel | None = None  # the subject-IPG estimator (None: bundles stored before it)
+    # round 6: ratings-vs-deviation likelihood of the IPG posterior (None: bundles stored before)
+    posterior: RatingLikelihood | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = {"forward": self.forward.to_dict(), "config": self.config.to_dict(),
@@ -209,6 +219,8 @@ class ForwardBundle:
              "levels": self.levels}
         if self.ipg is not None:
             d["ipg"] = self.ipg.to_dict()
+        if self.posterior is not None:
+            d["posterior"] = self.posterior.to_dict()
         return d
 
     @classmethod
@@ -219,7 +231,9 @@ class ForwardBundle:
                    dict(d.get("meta", {})),
                    None if rw is None else tuple(RewardModel.from_dict(r) for r in rw),
                    None if d.get("levels") is None else int(d["levels"]),
-                   None if d.get("ipg") is None else IpgModel.from_dict(d["ipg"]))
+                   None if d.get("ipg") is None else IpgModel.from_dict(d["ipg"]),
+                   None if d.get("posterior") is None
+                   else RatingLikelihood.from_dict(d["posterior"]))
 
 
 def train_forward(
@@ -278,8 +292,28 @@ def train_forward(
         out.append(ForwardMember(tuple(rw), fwd, ipg_of(r_idx)))
     _, first = np.unique(dataset.subject, return_index=True)
     mean_ipg = dataset.physiological_of_rows()[first].mean(axis=0)
+    lik = fit_rating_likelihood(dataset.settings, dataset.physiological_of_rows(), dataset.ratings,
+                                sd=_held_out_sd(dataset, X, rows, ipg_of, P, body))
     bundle = ForwardBundle(main, config, tuple(out), {"members": members, "seed": seed,
                                                      "forward_r2": main.r2,
                                                      "mean_settings": mean_ipg.tolist()},
-                           own, None if own is None else hyper.levels, ipg_of(rows))
+                           own, None if own is None else hyper.levels, ipg_of(rows), lik)
     return replace(model, forward=bundle)
+
+
+def _held_out_sd(dataset: Any, X: np.ndarray, rows: np.ndarray, ipg_of: Any, P: np.ndarray,
+                 body: np.ndarray | None, folds: int = 5) -> np.ndarray:
+    """Cross-fitted sd (7,) of the IPG estimator's error in grid steps: ``folds`` folds of
+    subjects (sorted codes, round robin), each estimated by a model fitted on the others; one
+    estimate per condition (row indices ``rows``; X (N, 4, 12) scaled features, P (N, 7)
+    normalised IPG, ``body`` (N, 2) height and mass or None, as in :func:`train_forward`)."""
+    codes = np.unique(dataset.subject[rows])
+    errs = []
+    for f in range(min(folds, codes.size)):
+        out = np.isin(dataset.subject[rows], codes[f::folds])
+        mdl: IpgModel = ipg_of(rows[~out])
+        for r in rows[out]:
+            est = mdl.predict(X[r].reshape(-1), normalise(dataset.settings[r]),
+                              None if body is None else (float(body[r, 0]), float(body[r, 1])))
+            errs.append((denormalise(est) - denormalise(P[r])) / SETTING_STEPS)
+    return cross_fitted_sd(np.array(errs))
