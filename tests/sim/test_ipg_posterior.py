@@ -106,7 +106,9 @@ def test_the_likelihood_is_stored_in_the_bundle(trained) -> None:
     assert ForwardBundle.from_dict(old).posterior is None
     cfg = ForwardConfig.from_dict(replace(b.config, posterior=True, posterior_sd=0.5).to_dict())
     assert cfg.posterior and cfg.posterior_sd == 0.5
-    assert not ForwardConfig().posterior and not ForwardConfig.from_dict({}).posterior
+    # on by default since round 6 (0.5 grid steps); a configuration stored with it off stays off
+    assert ForwardConfig().posterior and ForwardConfig.from_dict({}).posterior_sd == 0.5
+    assert not ForwardConfig.from_dict({"posterior": False}).posterior
 
 
 def _trials(study, model, cfg, n=3):
@@ -121,8 +123,7 @@ def _trials(study, model, cfg, n=3):
 
 def test_off_changes_nothing(trained) -> None:
     study, _, model = trained
-    cfg = model.forward.config
-    assert not cfg.posterior
+    cfg = replace(model.forward.config, posterior=False)
     before = replace(model, forward=replace(model.forward, posterior=None))  # a pre-round-6 bundle
     assert _trials(study, model, cfg) == _trials(study, before, cfg)
     # switched on but without a likelihood in the bundle: as before too

@@ -156,8 +156,8 @@ class ForwardConfig:
     # every rated visit of the trial (prior N(estimate, posterior_sd²) per setting, in grid
     # steps; None: the cross-fitted sd stored with the bundle's likelihood); needs a bundle
     # with ``posterior`` (off, or without it: the pooled estimate, as before round 6)
-    posterior: bool = False
-    posterior_sd: float | None = None
+    posterior: bool = True  # default on since round 6 (training folds 90.8 vs 84.5 % reached)
+    posterior_sd: float | None = 0.5  # grid steps; None: the estimator's cross-fitted error
     posterior_weight: float = 1.0  # weight of the ratings' log-likelihood (1: as fitted)
 
     def to_dict(self) -> dict[str, Any]:
