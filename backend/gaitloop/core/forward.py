@@ -40,7 +40,7 @@ reward utility below decides. Without an estimator in the bundle: the utility on
 ``ipg_body`` (round 4) the estimate also uses the subject's height and mass
 (``StepContext.height_m``/``mass_kg``) when the context has both and the bundle's estimator was
 fitted with them; otherwise the estimator without covariates. With ``posterior`` (round 6,
-default off; :mod:`gaitloop.core.ipg_posterior`) the pooled estimate is the prior mean of a
+default on with a prior sd of 0.5 grid steps; :mod:`gaitloop.core.ipg_posterior`) the pooled estimate is the prior mean of a
 Bayesian update from every rated visit of the trial (an ordered-logit likelihood of the ratings
 on the deviation from the IPG in grid steps, fitted on the training study and stored in the
 bundle), and the strategy steps to the posterior MAP instead.
