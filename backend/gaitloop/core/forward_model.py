@@ -159,11 +159,17 @@ class ForwardConfig:
     posterior: bool = True  # default on since round 6 (training folds 90.8 vs 84.5 % reached)
     posterior_sd: float | None = 0.5  # grid steps; None: the estimator's cross-fitted error
     posterior_weight: float = 1.0  # weight of the ratings' log-likelihood (1: as fitted)
+    # round 7 (issue 9, H1/H2): a setting whose estimated gap |estimate − current| in grid steps
+    # is below this minimum (scalar, or one per setting in SETTINGS order, e.g. BWS only) is not a
+    # target; when no setting qualifies the utility / local-search / stop rules decide (0: off)
+    target_min_gap: float | tuple[float, ...] = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["max_steps"], d["min_steps"] = list(self.max_steps), list(self.min_steps)
         d["target_weight"] = list(self.target_weight)
+        if isinstance(self.target_min_gap, tuple):
+            d["target_min_gap"] = list(self.target_min_gap)
         return d
 
     @classmethod
@@ -174,6 +180,10 @@ class ForwardConfig:
                 kw[k] = tuple(int(v) for v in kw[k])
         if "target_weight" in kw:
             kw["target_weight"] = tuple(float(v) for v in kw["target_weight"])
+        if "target_min_gap" in kw:
+            g = kw["target_min_gap"]
+            kw["target_min_gap"] = (tuple(float(v) for v in g) if isinstance(g, (list, tuple))
+                                    else float(g))
         return cls(**kw)
 
 

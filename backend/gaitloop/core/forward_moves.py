@@ -131,8 +131,10 @@ def target_step(est_norm: np.ndarray, current: np.ndarray, cfg: ForwardConfig,
     estimate towards the population mean per setting; a candidate whose utility gain is below
     −``target_veto`` is skipped (the reward models veto it). Settings marked ``strict`` (7,) bool
     (their estimate was bounded by the trial's ratings) do not move past the target by more than
-    half a grid step."""
+    half a grid step. A setting whose gap is below ``target_min_gap`` (grid steps, scalar or
+    (7,)) is passed over (round 7 gate); None when no setting qualifies."""
     est = np.asarray(est_norm, float)
+    min_gap = np.broadcast_to(np.asarray(cfg.target_min_gap, float), _STEP.shape)
     if mean_norm is not None:
         est = mean_norm + np.asarray(cfg.target_weight, float) * (est - mean_norm)
     gap = (denormalise(est) - current) / _STEP
@@ -140,6 +142,8 @@ def target_step(est_norm: np.ndarray, current: np.ndarray, cfg: ForwardConfig,
     for k in np.argsort(-np.abs(gap), kind="stable"):
         if abs(gap[k]) <= cfg.target_tol:
             return None
+        if abs(gap[k]) < min_gap[k]:
+            continue
         d = 1 if gap[k] > 0 else -1
         ok = [c for c in cands if c[0] == k and c[1] == d
               and (cfg.target_veto is None or gain_of[id(c)] >= -cfg.target_veto)
