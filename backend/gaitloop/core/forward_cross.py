@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .forward_model import ForwardModel
+from .forward_model import ForwardModel, ridge_within
 from .settings import N_SETTINGS
 
 __all__ = ["PAIRS", "ForwardCrossModel", "fit_forward_cross", "forward_from_dict", "pair_products",
@@ -90,37 +90,6 @@ class ForwardCrossModel:
 def forward_from_dict(d: Mapping[str, Any]) -> ForwardModel | ForwardCrossModel:
     """The stored forward model of either kind (``"kind": "cross"`` or none: quadratic)."""
     return ForwardCrossModel.from_dict(d) if d.get("kind") == "cross" else ForwardModel.from_dict(d)
-
-
-def ridge_within(
-    Z: np.ndarray, X: np.ndarray, subject: Sequence[str] | np.ndarray, penalty: np.ndarray
-) -> tuple[np.ndarray, float]:
-    """Ridge regression of X on Z with subject fixed effects (within-subject centring of both).
-
-    Args:
-        Z: (N, p) design; X: (N, q) targets; subject: (N,) group labels.
-        penalty: (p,) ridge penalty per column on the standardised centred design, relative to
-            N and × 1e-2 (the convention of ``forward_model.fit_forward``).
-
-    Returns:
-        (B (p, q) coefficients on the unstandardised design, within-subject R² of the fit).
-    """
-    _, g = np.unique(np.asarray(subject), return_inverse=True)
-    count = np.bincount(g).astype(float)[:, None]
-
-    def centred(A: np.ndarray) -> np.ndarray:
-        sums = np.zeros((count.shape[0], A.shape[1]))
-        np.add.at(sums, g, A)
-        return A - (sums / count)[g]
-
-    Zc, Xc = centred(np.asarray(Z, float)), centred(np.asarray(X, float))
-    sd = Zc.std(axis=0)
-    sd[sd < 1e-12] = 1.0
-    Zs = Zc / sd
-    gram = Zs.T @ Zs + np.diag(np.asarray(penalty, float) * Zs.shape[0] * 1e-2)
-    B = np.linalg.solve(gram, Zs.T @ Xc) / sd[:, None]
-    resid = Xc - Zc @ B
-    return B, float(1.0 - (resid**2).sum() / max((Xc**2).sum(), 1e-12))
 
 
 def fit_forward_cross(

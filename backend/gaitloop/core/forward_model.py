@@ -27,7 +27,7 @@ from .reward import RewardModel
 from .settings import N_SETTINGS, SETTING_STEPS, denormalise, normalise
 
 __all__ = ["ForwardBundle", "ForwardConfig", "ForwardMember", "ForwardModel", "fit_forward",
-           "train_forward"]
+           "ridge_within", "train_forward"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,35 @@ class ForwardModel:
                    np.asarray(d["Q"], float), float(d.get("l2", 1.0)), d.get("r2"))
 
 
+def ridge_within(
+    Z: np.ndarray, X: np.ndarray, subject: Sequence[str] | np.ndarray, penalty: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """Ridge regression of X on Z with subject fixed effects (within-subject centring of both),
+    shared by the forward models (this one and ``core.forward_cross``).
+
+    Args:
+        Z: (N, p) design; X: (N, q) targets; subject: (N,) group labels.
+        penalty: (p,) ridge penalty per column on the standardised centred design, relative to
+            N and × 1e-2.
+
+    Returns:
+        (B (p, q) coefficients on the unstandardised design, within-subject R² of the fit).
+    """
+    subj = np.asarray(subject)
+    Zc, Xc = np.array(Z, dtype=float), np.array(X, dtype=float)
+    for code in np.unique(subj):
+        m = subj == code
+        Zc[m] -= Zc[m].mean(axis=0)
+        Xc[m] -= Xc[m].mean(axis=0)
+    sd = Zc.std(axis=0)
+    sd[sd < 1e-12] = 1.0
+    Zs = Zc / sd
+    gram = Zs.T @ Zs + np.diag(np.asarray(penalty, float) * Zs.shape[0] * 1e-2)
+    B = np.linalg.solve(gram, Zs.T @ Xc) / sd[:, None]
+    resid = Xc - Zc @ B
+    return B, float(1.0 - (resid**2).sum() / max((Xc**2).sum(), 1e-12))
+
+
 def fit_forward(
     X: np.ndarray, s_norm: np.ndarray, subject: Sequence[str], *, l2: float = 1.0
 ) -> ForwardModel:
@@ -76,23 +105,10 @@ def fit_forward(
     """
     X = np.asarray(X, dtype=float).reshape(len(s_norm), -1)
     S = np.asarray(s_norm, dtype=float)
-    subj = np.asarray(subject)
     ref = S.mean(axis=0)
     D = S - ref
     Z = np.hstack([D, D * D])
-    Zc, Xc = Z.copy(), X.copy()
-    for code in np.unique(subj):
-        m = subj == code
-        Zc[m] -= Zc[m].mean(axis=0)
-        Xc[m] -= Xc[m].mean(axis=0)
-    sd = Zc.std(axis=0)
-    sd[sd < 1e-12] = 1.0
-    Zs = Zc / sd
-    n = Zs.shape[0]
-    A = Zs.T @ Zs + l2 * n * 1e-2 * np.eye(Zs.shape[1])
-    B = np.linalg.solve(A, Zs.T @ Xc) / sd[:, None]  # (14, 48)
-    resid = Xc - Zc @ B
-    r2 = float(1.0 - (resid**2).sum() / max((Xc**2).sum(), 1e-12))
+    B, r2 = ridge_within(Z, X, subject, np.full(Z.shape[1], float(l2)))  # B: (14, 48)
     return ForwardModel(ref, B[:N_SETTINGS].T.copy(), B[N_SETTINGS:].T.copy(), float(l2), r2)
 
 
