@@ -15,8 +15,8 @@ from gaitloop.core.forward_cross import (
     fit_forward_cross,
     forward_from_dict,
     pair_products,
-    ridge_within,
 )
+from gaitloop.core.forward_model import ridge_within
 from gaitloop.core.model import unique_conditions
 from gaitloop.core.settings import normalise
 from gaitloop.sim.protocols import SCENARIOS, scenario_settings

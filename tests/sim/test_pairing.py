@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -41,7 +42,7 @@ def test_sign_test_counts_only_discordant_pairs() -> None:
     out = paired_reached(a, b)
     assert (out["pairs"], out["reached_a"], out["reached_b"]) == (20, 18, 8)
     assert (out["only_a"], out["only_b"]) == (12, 2)
-    assert out["p"] == pytest.approx(2 * sum(__import__("math").comb(14, k) for k in range(3)) / 2**14)
+    assert out["p"] == pytest.approx(2 * sum(math.comb(14, k) for k in range(3)) / 2**14)
     same = paired_reached(a, a)
     assert (same["only_a"], same["only_b"], same["p"]) == (0, 0, 1.0)
 

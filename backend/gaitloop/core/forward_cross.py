@@ -31,8 +31,7 @@ import numpy as np
 from .forward_model import ForwardModel, ridge_within
 from .settings import N_SETTINGS
 
-__all__ = ["PAIRS", "ForwardCrossModel", "fit_forward_cross", "forward_from_dict", "pair_products",
-           "ridge_within"]
+__all__ = ["PAIRS", "ForwardCrossModel", "fit_forward_cross", "forward_from_dict", "pair_products"]
 
 PAIRS: tuple[tuple[int, int], ...] = tuple(combinations(range(N_SETTINGS), 2))  # 21 (k, l), k < l
 _K = np.array([k for k, _ in PAIRS])

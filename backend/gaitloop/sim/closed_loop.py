@@ -8,7 +8,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .baselines import HeuristicRecommender, OracleRecommender
-from .pairing import trial_records
+from .pairing import trial_end, trial_records
 from .protocols import SCENARIOS
 from .subjects import sample_subjects
 from .therapist import sample_raters
@@ -132,9 +132,8 @@ def run_study_trials(
 def _stop_reasons(trials: Sequence[TrialResult]) -> dict[str, int]:
     out: dict[str, int] = {}
     for t in trials:
-        last = t.steps[-1]
-        key = last.reason if last.stop else "cap"
-        out[key or "?"] = out.get(key or "?", 0) + 1
+        key = trial_end(t)
+        out[key] = out.get(key, 0) + 1
     return out
 
 

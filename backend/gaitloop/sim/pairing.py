@@ -18,7 +18,13 @@ from scipy.stats import binomtest
 
 from .trials import TrialResult
 
-__all__ = ["paired_reached", "trial_records"]
+__all__ = ["paired_reached", "trial_end", "trial_records"]
+
+
+def trial_end(trial: TrialResult) -> str:
+    """How a trial ended: the strategy's stop reason (``"?"`` when it gave none) or ``"cap"``."""
+    last = trial.steps[-1]
+    return (last.reason or "?") if last.stop else "cap"
 
 
 def trial_records(trials: Sequence[TrialResult]) -> list[dict[str, Any]]:
@@ -31,7 +37,7 @@ def trial_records(trials: Sequence[TrialResult]) -> list[dict[str, Any]]:
         last = t.steps[-1]
         out.append({"subject": t.subject, "scenario": t.scenario, "reached_at": t.reached_at,
                     "adaptations": t.adaptations,
-                    "end": (last.reason or "stop") if last.stop else "cap",
+                    "end": trial_end(t),
                     "gt_start": round(float(t.steps[0].ground_truth), 4),
                     "gt_end": round(float(last.ground_truth), 4)})
     return out
