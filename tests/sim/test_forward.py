@@ -80,7 +80,7 @@ def test_trials_with_forward_carry_paper_and_confidence(trained) -> None:
     out = run_study_trials(ds, 1, seed=4, scenarios=[1], cap=3, recommender="forward",
                            model=model, tune=False)
     assert out["recommender"] == "forward"
-    assert set(out["baselines"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle"}
+    assert set(out["baselines"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     assert out["confidence"]["n"] >= 0 and "high" in out["confidence"] or out["confidence"]["n"] == 0
     assert out["table7"]["overall"]["trials"] == 1
 

@@ -60,7 +60,7 @@ def test_trials_output_keeps_a_record_per_trial_and_strategy() -> None:
 
     dataset = simulate_study(3, seed=31).to_dataset()
     out = run_study_trials(dataset, 1, seed=4, scenarios=[1, 6], cap=4)
-    assert set(out["trials"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle"}
+    assert set(out["trials"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     for name, recs in out["trials"].items():
         assert [(r["subject"], r["scenario"]) for r in recs] == [("T-01", 1), ("T-01", 6)], name
         reached = sum(r["reached_at"] is not None for r in recs) / len(recs)

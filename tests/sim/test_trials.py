@@ -47,7 +47,7 @@ def test_trials_output_carries_every_baseline() -> None:
 
     dataset = simulate_study(3, seed=31).to_dataset()
     out = run_study_trials(dataset, 1, seed=4, scenarios=[1, 6], cap=4)
-    assert set(out["baselines"]) == {"heuristic", "mean_reversion", "random", "oracle"}
+    assert set(out["baselines"]) == {"heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     for b in out["baselines"].values():
         assert {"trials", "apt", "improved", "not_degraded", "reached", "ground_truth"} <= set(b)
         assert b["trials"] == 2

@@ -11,12 +11,18 @@ as for the paper's method (the first feasible option is taken, the others are fa
   first): the first rule setting that can move in the rule's direction; stop when nothing is
   observed.
 * ``OracleRecommender``: knows the subject's hidden optimum (its IPG) and steps the setting that is
-  the most grid steps away from it; stops on arrival.
+  the most grid steps away from it by one grid step; stops on arrival.
+* ``JumpOracleRecommender`` (``oracle_jump``): the same knowledge with ``forward``'s move sizes:
+  the setting with the largest gap moves by the whole rounded gap (at most ``max_steps`` grid
+  steps), and it stops when the therapist rated all four phases 3, as ``forward`` does. It is the
+  reference for what a strategy with multi-step moves could show on the ratings if its estimate of
+  the subject's IPG were exact (docs/recommender-round-8.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -24,7 +30,7 @@ from gaitloop.core.settings import SETTING_KEYS, SETTINGS
 
 from .protocols import HEURISTIC_RULES
 
-__all__ = ["HeuristicRecommender", "OracleRecommender", "can_move"]
+__all__ = ["HeuristicRecommender", "JumpOracleRecommender", "OracleRecommender", "can_move"]
 
 
 def can_move(
@@ -75,3 +81,49 @@ class OracleRecommender:
         gaps = (self.target - settings) / np.array([s.step for s in SETTINGS])
         order = [i for i in np.argsort(-np.abs(gaps), kind="stable") if abs(gaps[i]) >= 0.5]
         return _step(ctx, self.name, [(SETTING_KEYS[i], int(np.sign(gaps[i]))) for i in order])
+
+
+# forward's default move sizes (core.forward_model.ForwardConfig.max_steps), SETTINGS order
+_JUMP_MAX_STEPS = (2, 2, 2, 2, 2, 2, 3)
+
+
+class JumpOracleRecommender:
+    """Steps towards the hidden optimum ``target`` (physical (7,)) with multi-step moves.
+
+    The setting with the largest gap in grid steps (≥ 0.5) moves by round(|gap|) grid steps, at
+    most ``max_steps[k]`` (per setting, SETTINGS order; forward's defaults), fewer where the device
+    range, the subject's bounds or a lock end the move; the next-largest gap when a setting cannot
+    move at all. Stops ("converged") when the therapist rated all four phases 3 or every gap is
+    below half a grid step; "blocked" when nothing can move.
+    """
+
+    name = "oracle_jump"
+
+    def __init__(self, target: np.ndarray, max_steps: Sequence[int] = _JUMP_MAX_STEPS) -> None:
+        self.target = np.asarray(target, dtype=float)
+        if len(max_steps) != len(SETTINGS) or min(max_steps) < 1:
+            raise ValueError("max_steps needs one positive count per setting")
+        self.max_steps = tuple(int(n) for n in max_steps)
+
+    def recommend(self, ctx):
+        from gaitloop.core.control import feasible_step, step_recommendation
+
+        current = np.asarray(ctx.settings, dtype=float)
+        if ctx.ratings is not None and np.all(np.asarray(ctx.ratings) >= 3):
+            return step_recommendation(ctx, None, 0, strategy=self.name)
+        gaps = (self.target - current) / np.array([s.step for s in SETTINGS])
+        order = [i for i in np.argsort(-np.abs(gaps), kind="stable") if abs(gaps[i]) >= 0.5]
+        for i in order:
+            key, direction = SETTING_KEYS[i], int(np.sign(gaps[i]))
+            n = min(max(1, round(float(abs(gaps[i])))), self.max_steps[i])
+            proposed, moved = current.copy(), 0
+            while moved < n:
+                value = feasible_step(key, direction, proposed, locked=ctx.locked, bounds=ctx.bounds)
+                if value is None:
+                    break
+                proposed[i], moved = value, moved + 1
+            if moved:
+                rec = step_recommendation(ctx, key, direction, strategy=self.name)
+                return replace(rec, proposed=proposed)
+        return step_recommendation(ctx, None, 0, fallbacks=[(SETTING_KEYS[i], int(np.sign(gaps[i])))
+                                                            for i in order], strategy=self.name)

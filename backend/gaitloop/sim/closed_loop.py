@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .baselines import HeuristicRecommender, OracleRecommender
+from .baselines import HeuristicRecommender, JumpOracleRecommender, OracleRecommender
 from .pairing import trial_end, trial_records
 from .protocols import SCENARIOS
 from .subjects import sample_subjects
@@ -87,6 +87,7 @@ def run_study_trials(
         "mean_reversion": lambda s, k: MeanReversionRecommender(mean_settings),
         "random": lambda s, k: RandomRecommender(seed=k),
         "oracle": lambda s, k: OracleRecommender(oracle_target(s)),
+        "oracle_jump": lambda s, k: JumpOracleRecommender(oracle_target(s)),
     }
     if recommender == "forward":
         factories = {"forward": lambda s, k: ForwardRecommender(model), **factories}
