@@ -94,3 +94,15 @@ def test_closed_loop_reaches_with_fewer_adaptations_than_the_one_step_oracle() -
     assert sum(t.adaptations for t in out["jump"]) < sum(t.adaptations for t in out["one"])
     # every trial ends with the strategy's own stop, never at the cap
     assert all(t.steps[-1].stop for t in out["jump"])
+
+
+def test_one_step_without_the_rated_stop_moves_as_the_oracle() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        u = TARGET + rng.integers(-3, 4, 7) * STEP
+        u = np.clip(u, [s.lo for s in SETTINGS], [s.hi for s in SETTINGS])
+        ctx = _ctx(u, ratings=(3, 3, 3, 3), locked=("knee_rom",) if rng.random() < 0.3 else ())
+        a = JumpOracleRecommender(TARGET, (1,) * 7, stop_when_rated=False).recommend(ctx)
+        b = OracleRecommender(TARGET).recommend(ctx)
+        assert (a.setting, a.direction, a.stop, a.reason) == (b.setting, b.direction, b.stop, b.reason)
+        np.testing.assert_allclose(a.proposed, b.proposed)

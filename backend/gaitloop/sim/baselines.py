@@ -94,22 +94,26 @@ class JumpOracleRecommender:
     most ``max_steps[k]`` (per setting, SETTINGS order; forward's defaults), fewer where the device
     range, the subject's bounds or a lock end the move; the next-largest gap when a setting cannot
     move at all. Stops ("converged") when the therapist rated all four phases 3 or every gap is
-    below half a grid step; "blocked" when nothing can move.
+    below half a grid step; "blocked" when nothing can move. ``stop_when_rated=False`` leaves
+    out the rated-3 stop (with ``max_steps`` all 1 it then moves as ``OracleRecommender``).
     """
 
     name = "oracle_jump"
 
-    def __init__(self, target: np.ndarray, max_steps: Sequence[int] = _JUMP_MAX_STEPS) -> None:
+    def __init__(self, target: np.ndarray, max_steps: Sequence[int] = _JUMP_MAX_STEPS, *,
+                 stop_when_rated: bool = True) -> None:
         self.target = np.asarray(target, dtype=float)
         if len(max_steps) != len(SETTINGS) or min(max_steps) < 1:
             raise ValueError("max_steps needs one positive count per setting")
         self.max_steps = tuple(int(n) for n in max_steps)
+        self.stop_when_rated = bool(stop_when_rated)
 
     def recommend(self, ctx):
         from gaitloop.core.control import feasible_step, step_recommendation
 
         current = np.asarray(ctx.settings, dtype=float)
-        if ctx.ratings is not None and np.all(np.asarray(ctx.ratings) >= 3):
+        if (self.stop_when_rated and ctx.ratings is not None
+                and np.all(np.asarray(ctx.ratings) >= 3)):
             return step_recommendation(ctx, None, 0, strategy=self.name)
         gaps = (self.target - current) / np.array([s.step for s in SETTINGS])
         order = [i for i in np.argsort(-np.abs(gaps), kind="stable") if abs(gaps[i]) >= 0.5]

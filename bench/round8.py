@@ -1,0 +1,270 @@
+"""Issue 9, round 8 (docs/recommender-round-8.md): the ceiling of "not degraded" and the IPG
+estimate's error. A research script, not a benchmark (``make bench`` runs ``bench_*.py`` only).
+
+    python bench/round8.py ceiling SEED            oracle variants on the test draw of SEED
+    python bench/round8.py noise SEED SIGMA...     oracle_jump aiming at IPG + N(0, σ²) grid steps
+    python bench/round8.py esterr DATA FOLD        forward's estimate error on a development fold
+    python bench/round8.py offline DATA SPEC...    cross-fitted error of IPG estimator variants
+    python bench/round8.py folds DATA LOOK FOLD... round 8b: forward's max_steps variants on folds
+    python bench/round8.py pool FILE...            round 8b: pooled table + paired tests of folds
+
+``ceiling`` and ``noise`` build the test subjects, raters and trial streams exactly as
+``gaitloop simulate trials --subjects 10 --seed SEED`` does; they train and tune nothing. ``esterr``
+uses training subjects held out of the fit (folds A–D = S-09…S-40 of a 40-subject study).
+Each prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from itertools import pairwise
+from pathlib import Path
+
+import numpy as np
+
+from gaitloop.core.settings import SETTINGS, denormalise, normalise
+from gaitloop.sim.baselines import JumpOracleRecommender, OracleRecommender
+from gaitloop.sim.protocols import SCENARIOS
+from gaitloop.sim.subjects import sample_subjects
+from gaitloop.sim.therapist import sample_raters
+from gaitloop.sim.trials import oracle_target, seeded_trial, summarise
+
+STEP = np.array([s.step for s in SETTINGS])
+LO, HI = np.array([s.lo for s in SETTINGS]), np.array([s.hi for s in SETTINGS])
+FOLDS = {"A": range(9, 17), "B": range(17, 25), "C": range(25, 33), "D": range(33, 41)}
+KEYS = ("reached", "apt", "improved", "not_degraded", "not_degraded_gt")
+
+
+def _test_trials(seed: int, make: Callable) -> dict:
+    """Summary of ``make(subject, k)`` on the 10 × 10 test trials of ``simulate trials --seed``."""
+    subjects = sample_subjects(10, np.random.default_rng(np.random.SeedSequence([seed, 4242])),
+                               prefix="T")
+    profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 17])))
+    trials = [seeded_trial(s, j, sc, make, profiles, seed, cap=20)
+              for j, s in enumerate(subjects) for sc in SCENARIOS]
+    m = summarise(trials)
+    return {**{k: m[k] for k in KEYS}, "adaptations": sum(t.adaptations for t in trials)}
+
+
+def ceiling(seed: int) -> dict:
+    big = (99,) * len(SETTINGS)
+    variants = {
+        "oracle": lambda s, k: OracleRecommender(oracle_target(s)),
+        "one_step_stop3": lambda s, k: JumpOracleRecommender(oracle_target(s), (1,) * 7),
+        "oracle_jump": lambda s, k: JumpOracleRecommender(oracle_target(s)),
+        "jump_uncapped_stop3": lambda s, k: JumpOracleRecommender(oracle_target(s), big),
+        "jump_no_stop3": lambda s, k: JumpOracleRecommender(oracle_target(s), stop_when_rated=False),
+    }
+    return {"seed": seed, **{n: _test_trials(seed, mk) for n, mk in variants.items()}}
+
+
+def noise(seed: int, sigmas: list[float]) -> dict:
+    def maker(sigma: float) -> Callable:
+        def make(s, k):
+            b = np.random.default_rng(np.random.SeedSequence([seed, k, 999])).normal(0.0, 1.0, 7)
+            return JumpOracleRecommender(np.clip(oracle_target(s) + sigma * b * STEP, LO, HI))
+        return make
+    return {"seed": seed, **{str(sg): _test_trials(seed, maker(sg)) for sg in sigmas}}
+
+
+def esterr(data: str, fold: str) -> dict:
+    import gaitloop.sim.dev_folds as dev
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core import forward
+    from gaitloop.core.model import Hyperparameters
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.physiology import ipg_settings
+    from gaitloop.sim.tuning import training_subjects
+
+    rows: list[tuple[np.ndarray, np.ndarray]] = []
+    now: dict = {}
+    aim, trial = forward.target_step, dev.seeded_trial
+
+    def recording_aim(est_norm, current, *a, **k):
+        truth = ipg_settings(now["subject"])
+        rows.append(((denormalise(np.asarray(est_norm)) - truth) / STEP, (current - truth) / STEP))
+        return aim(est_norm, current, *a, **k)
+
+    def recording_trial(subject, *a, **k):
+        now["subject"] = subject
+        return trial(subject, *a, **k)
+
+    forward.target_step, dev.seeded_trial = recording_aim, recording_trial
+    try:
+        ds = _load_dataset(data)
+        tables = read_tidy(data)
+        subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+        codes = [f"S-{i:02d}" for i in FOLDS[fold]]
+        model = dev.fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+        res = dev.run_fold(model, [subjects[c] for c in codes], {"default": {}}, seed=1)
+    finally:
+        forward.target_step, dev.seeded_trial = aim, trial
+    err = np.array([r[0] for r in rows])
+    gap = np.array([r[1] for r in rows])
+
+    def rms(mask: np.ndarray) -> list[float | None]:
+        return [round(float(np.sqrt(np.mean(err[mask[:, k], k] ** 2))), 2) if mask[:, k].any() else None
+                for k in range(7)]
+    m = summarise(res["default"])
+    return {"fold": fold, "recommendations": len(rows), "rms_all": round(float(np.sqrt(np.mean(err ** 2))), 2),
+            "rms": rms(np.ones_like(gap, bool)), "rms_gap_ge_2": rms(np.abs(gap) >= 2),
+            "rms_gap_le_1": rms(np.abs(gap) <= 1), "trials": {k: m[k] for k in KEYS}}
+
+
+def offline(data: str, specs: list[str]) -> dict:
+    """SPEC: ``lin:L2``, ``quad:L2``, ``inter:L2`` (ridge on [x48, s̃, height, mass] plus squared
+    features / feature × setting products) or ``krr:LAMBDA:GAMMA`` (RBF kernel ridge)."""
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core.model import unique_conditions
+
+    ds = _load_dataset(data)
+    rows = unique_conditions(ds)
+    X = np.asarray(ds.features, float)[rows].reshape(rows.size, -1)
+    S, P = normalise(ds.settings[rows]), normalise(ds.physiological_of_rows()[rows])
+    subj, body = np.asarray(ds.subject)[rows], ds.anthropometrics_of_rows()[rows]
+    codes = np.unique(subj)
+    xs = (X - X.mean(0)) / X.std(0)
+    base = np.hstack([X, S, body])
+    extra = {"lin": base, "quad": np.hstack([base, xs ** 2]),
+             "inter": np.hstack([base, (xs[:, :, None] * ((S - S.mean(0)) / S.std(0))[:, None, :])
+                                 .reshape(len(X), -1)])}
+
+    def standardise(tr, te):
+        mu, sd = tr.mean(0), tr.std(0)
+        sd[sd < 1e-12] = 1.0
+        return (tr - mu) / sd, (te - mu) / sd
+
+    def fit_predict(kind: str, a: float, b: float, tr: np.ndarray, te: np.ndarray) -> np.ndarray:
+        Z = base if kind == "krr" else extra[kind]
+        A, B = standardise(Z[tr], Z[te])
+        m = P[tr].mean(0)
+        if kind == "krr":
+            def K(U, V):
+                d2 = np.sum(U ** 2, 1)[:, None] + np.sum(V ** 2, 1)[None] - 2 * U @ V.T
+                return np.exp(-b / U.shape[1] * d2)
+            return m + K(B, A) @ np.linalg.solve(K(A, A) + a * np.eye(len(A)), P[tr] - m)
+        coef = np.linalg.solve(A.T @ A + a * len(A) * 1e-2 * np.eye(A.shape[1]), A.T @ (P[tr] - m))
+        return m + B @ coef
+
+    out = {}
+    for spec in specs:
+        kind, *args = spec.split(":")
+        a, b = float(args[0]), float(args[1]) if len(args) > 1 else 0.0
+        est = np.zeros_like(P)
+        for f in range(5):
+            te = np.isin(subj, codes[f::5])
+            est[te] = np.clip(fit_predict(kind, a, b, ~te, te), 0.0, 1.0)
+        err = (denormalise(est) - denormalise(P)) / STEP
+        dev_true = (denormalise(P) - denormalise(S)) / STEP
+        dev_est = (denormalise(est) - denormalise(S)) / STEP
+        bias = np.sqrt(np.mean([err[subj == c].mean(0) ** 2 for c in codes], axis=0))
+        out[spec] = {"rms": np.sqrt((err ** 2).mean(0)).round(2).tolist(),
+                     "bias": bias.round(2).tolist(),
+                     "slope": [round(float(np.polyfit(dev_true[:, k], dev_est[:, k], 1)[0]), 2)
+                               for k in range(7)]}
+    return out
+
+
+# round 8b (pre-registered before the runs; docs/recommender-round-8.md)
+MAX_STEPS_VARIANTS = {"off": {}, "ms3": {"max_steps": (3, 3, 3, 3, 3, 3, 4)},
+                      "ms4": {"max_steps": (4, 4, 4, 4, 4, 4, 5)}}
+
+
+def _per_trial(t) -> dict:
+    from gaitloop.sim.pairing import trial_end
+    from gaitloop.sim.trials import GT_TIE
+
+    sums = [int(s.ratings.sum()) for s in t.steps]
+    gts = [s.ground_truth for s in t.steps]
+    pairs = list(pairwise(sums))
+    gpairs = list(pairwise(gts))
+    return {"subject": t.subject, "scenario": t.scenario, "reached_at": t.reached_at,
+            "adaptations": len(pairs), "nd": sum(b >= a for a, b in pairs),
+            "improved": sum(b > a for a, b in pairs),
+            "gt_nd": sum(b <= a + GT_TIE for a, b in gpairs), "end": trial_end(t)}
+
+
+def folds(data: str, look: int, names: list[str]) -> dict:
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core.model import Hyperparameters
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.dev_folds import fold_model, run_fold
+    from gaitloop.sim.tuning import training_subjects
+
+    ds = _load_dataset(data)
+    tables = read_tidy(data)
+    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    out: dict = {"look": look, "folds": {}}
+    for fold in names:
+        codes = [f"S-{i:02d}" for i in FOLDS[fold]]
+        model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+        res = run_fold(model, [subjects[c] for c in codes], MAX_STEPS_VARIANTS, seed=look)
+        out["folds"][fold] = {n: [_per_trial(t) for t in tr] for n, tr in res.items()}
+    return out
+
+
+def pool(files: list[str]) -> dict:
+    from scipy.stats import binomtest
+
+    runs = [json.loads(Path(f).read_text()) for f in files]
+    per: dict[str, list[dict]] = {}
+    for run in runs:
+        for fold in sorted(run["folds"]):
+            for name, recs in run["folds"][fold].items():
+                per.setdefault(name, []).extend({**r, "look": run["look"]} for r in recs)
+    table = {}
+    for name, recs in per.items():
+        n_ad = sum(r["adaptations"] for r in recs)
+        reached = [r for r in recs if r["reached_at"] is not None]
+        table[name] = {"trials": len(recs), "reached": 100 * len(reached) / len(recs),
+                       "apt": float(np.mean([r["reached_at"] for r in reached])),
+                       "improved": 100 * sum(r["improved"] for r in recs) / n_ad,
+                       "not_degraded": 100 * sum(r["nd"] for r in recs) / n_ad,
+                       "not_degraded_gt": 100 * sum(r["gt_nd"] for r in recs) / n_ad,
+                       "at_cap": 100 * sum(r["end"] == "cap" for r in recs) / len(recs),
+                       "adaptations": n_ad}
+    base = per["off"]
+    for name, recs in per.items():
+        if name == "off":
+            continue
+        pairs = list(zip(base, recs, strict=True))
+        assert all((a["subject"], a["scenario"], a["look"]) == (b["subject"], b["scenario"], b["look"])
+                   for a, b in pairs)
+        only_v = sum(b["reached_at"] is not None and a["reached_at"] is None for a, b in pairs)
+        only_o = sum(a["reached_at"] is not None and b["reached_at"] is None for a, b in pairs)
+
+        def share(r):
+            return r["nd"] / r["adaptations"] if r["adaptations"] else None
+        up = sum(share(b) is not None and share(a) is not None and share(b) > share(a) for a, b in pairs)
+        down = sum(share(b) is not None and share(a) is not None and share(b) < share(a) for a, b in pairs)
+        table[name]["paired_reached"] = {"only_variant": only_v, "only_off": only_o,
+                                         "p": float(binomtest(only_v, only_v + only_o).pvalue)
+                                         if only_v + only_o else 1.0}
+        table[name]["paired_nd_share"] = {"higher": up, "lower": down,
+                                          "p": float(binomtest(up, up + down).pvalue) if up + down else 1.0}
+    return table
+
+
+def main(argv: list[str]) -> None:
+    cmd, *rest = argv
+    if cmd == "ceiling":
+        out = ceiling(int(rest[0]))
+    elif cmd == "noise":
+        out = noise(int(rest[0]), [float(x) for x in rest[1:]])
+    elif cmd == "esterr":
+        out = esterr(rest[0], rest[1])
+    elif cmd == "offline":
+        out = offline(rest[0], rest[1:])
+    elif cmd == "folds":
+        out = folds(rest[0], int(rest[1]), rest[2:])
+    elif cmd == "pool":
+        out = pool(rest)
+    else:
+        raise SystemExit(__doc__)
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
