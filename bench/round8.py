@@ -5,6 +5,7 @@ estimate's error. A research script, not a benchmark (``make bench`` runs ``benc
     python bench/round8.py noise SEED SIGMA...     oracle_jump aiming at IPG + N(0, σ²) grid steps
     python bench/round8.py esterr DATA FOLD        forward's estimate error on a development fold
     python bench/round8.py offline DATA SPEC...    cross-fitted error of IPG estimator variants
+    python bench/round8.py waveform DATA           the same, with cycle-binned torque/power curves
     python bench/round8.py folds DATA LOOK FOLD... round 8b: forward's max_steps variants on folds
     python bench/round8.py pool FILE...            round 8b: pooled table + paired tests of folds
 
@@ -167,6 +168,66 @@ def offline(data: str, specs: list[str]) -> dict:
     return out
 
 
+def waveform(data: str, bins: int = 20) -> dict:
+    """Re-walk every condition of the simulated study DATA on the virtual Lokomat and compare the
+    cross-fitted error of the ridge IPG estimator on [x48, s̃, height, mass] with the same plus the
+    mean torque and power curves over the gait cycle (``bins`` bins, hip and knee, legs averaged)."""
+    import csv
+
+    from gaitloop.core.features import extract_features
+    from gaitloop.core.settings import SETTING_KEYS
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.physiology import ipg_settings
+    from gaitloop.sim.plant import VirtualLokomat
+    from gaitloop.sim.study import RATED_S, TRANSIENT_S
+    from gaitloop.sim.tuning import training_subjects
+
+    tables = read_tidy(data)
+    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    with open(Path(data) / "conditions.csv", newline="") as fh:
+        conditions = list(csv.DictReader(fh))
+    x48, curves, s_walk, ipg, subj, body = [], [], [], [], [], []
+    for i, row in enumerate(conditions):
+        sub = subjects[row["subject"]]
+        u = np.array([float(row[k]) for k in SETTING_KEYS])
+        rec = VirtualLokomat(sub, u, seed=50_000 + i).record(TRANSIENT_S + RATED_S)
+        x48.append(np.asarray(extract_features(rec, skip_s=TRANSIENT_S).mean_legs()).reshape(-1))
+        keep = rec.time >= TRANSIENT_S
+        gi = rec.channels["gait_index"][keep]
+        legs = []
+        for side, clock in (("right", gi), ("left", np.mod(gi + 50.0, 100.0))):
+            b = np.minimum((clock / 100.0 * bins).astype(int), bins - 1)
+            n = np.maximum(np.bincount(b, None, bins), 1)
+            legs.append(np.concatenate([np.bincount(b, rec.channels[f"{ch}_{side}"][keep], bins) / n
+                                        for ch in ("hip_torque", "knee_torque", "hip_power", "knee_power")]))
+        curves.append(np.mean(legs, axis=0))
+        s_walk.append(u)
+        ipg.append(ipg_settings(sub))
+        subj.append(row["subject"])
+        body.append([sub.height_m, sub.mass_kg])
+    X, C, S, P = np.array(x48), np.array(curves), normalise(np.array(s_walk)), np.array(ipg)
+    subj_a, codes = np.array(subj), np.unique(subj)
+    base = np.hstack([X, S, np.array(body)])
+    out = {}
+    for name, Z in (("paper_48", base), ("48_plus_curves", np.hstack([base, C]))):
+        est = np.zeros_like(P)
+        for f in range(5):
+            te = np.isin(subj_a, codes[f::5])
+            mu, sd = Z[~te].mean(0), Z[~te].std(0)
+            sd[sd < 1e-12] = 1.0
+            A, B = (Z[~te] - mu) / sd, (Z[te] - mu) / sd
+            Pn = normalise(P)
+            m = Pn[~te].mean(0)
+            coef = np.linalg.solve(A.T @ A + len(A) * 1e-2 * np.eye(A.shape[1]), A.T @ (Pn[~te] - m))
+            est[te] = denormalise(np.clip(m + B @ coef, 0.0, 1.0))
+        err = (est - P) / STEP
+        bias = np.sqrt(np.mean([err[subj_a == c].mean(0) ** 2 for c in codes], axis=0))
+        out[name] = {"rms": np.sqrt((err ** 2).mean(0)).round(2).tolist(),
+                     "rms_mean": round(float(np.sqrt((err ** 2).mean(0)).mean()), 3),
+                     "bias_mean": round(float(bias.mean()), 3)}
+    return out
+
+
 # round 8b (pre-registered before the runs; docs/recommender-round-8.md)
 MAX_STEPS_VARIANTS = {"off": {}, "ms3": {"max_steps": (3, 3, 3, 3, 3, 3, 4)},
                       "ms4": {"max_steps": (4, 4, 4, 4, 4, 4, 5)}}
@@ -257,6 +318,8 @@ def main(argv: list[str]) -> None:
         out = esterr(rest[0], rest[1])
     elif cmd == "offline":
         out = offline(rest[0], rest[1:])
+    elif cmd == "waveform":
+        out = waveform(rest[0])
     elif cmd == "folds":
         out = folds(rest[0], int(rest[1]), rest[2:])
     elif cmd == "pool":
