@@ -6,7 +6,7 @@ estimate's error. A research script, not a benchmark (``make bench`` runs ``benc
     python bench/round8.py esterr DATA FOLD        forward's estimate error on a development fold
     python bench/round8.py offline DATA SPEC...    cross-fitted error of IPG estimator variants
     python bench/round8.py waveform DATA           the same, with cycle-binned torque/power curves
-    python bench/round8.py folds DATA LOOK FOLD... round 8b: forward's max_steps variants on folds
+    python bench/round8.py folds DATA LOOK FOLD... [--set=8b|8c]  forward variants on dev folds
     python bench/round8.py pool FILE...            round 8b: pooled table + paired tests of folds
 
 ``ceiling`` and ``noise`` build the test subjects, raters and trial streams exactly as
@@ -103,15 +103,15 @@ def esterr(data: str, fold: str) -> dict:
     finally:
         forward.target_step, dev.seeded_trial = aim, trial
     err = np.array([r[0] for r in rows])
-    gap = np.array([r[1] for r in rows])
+    gap = np.round(np.abs(np.array([r[1] for r in rows])))  # whole grid steps (both on the grid)
 
     def rms(mask: np.ndarray) -> list[float | None]:
         return [round(float(np.sqrt(np.mean(err[mask[:, k], k] ** 2))), 2) if mask[:, k].any() else None
                 for k in range(7)]
     m = summarise(res["default"])
     return {"fold": fold, "recommendations": len(rows), "rms_all": round(float(np.sqrt(np.mean(err ** 2))), 2),
-            "rms": rms(np.ones_like(gap, bool)), "rms_gap_ge_2": rms(np.abs(gap) >= 2),
-            "rms_gap_le_1": rms(np.abs(gap) <= 1), "trials": {k: m[k] for k in KEYS}}
+            "rms": rms(np.ones_like(gap, bool)), "rms_gap_ge_2": rms(gap >= 2),
+            "rms_gap_le_1": rms(gap <= 1), "trials": {k: m[k] for k in KEYS}}
 
 
 def offline(data: str, specs: list[str]) -> dict:
@@ -231,6 +231,9 @@ def waveform(data: str, bins: int = 20) -> dict:
 # round 8b (pre-registered before the runs; docs/recommender-round-8.md)
 MAX_STEPS_VARIANTS = {"off": {}, "ms3": {"max_steps": (3, 3, 3, 3, 3, 3, 4)},
                       "ms4": {"max_steps": (4, 4, 4, 4, 4, 4, 5)}}
+# round 8c (pre-registered before the runs): the posterior's prior sd in grid steps
+PRIOR_SD_VARIANTS = {"off": {}, "sd035": {"posterior_sd": 0.35}, "sd075": {"posterior_sd": 0.75}}
+VARIANT_SETS = {"8b": MAX_STEPS_VARIANTS, "8c": PRIOR_SD_VARIANTS}
 
 
 def _per_trial(t) -> dict:
@@ -247,7 +250,7 @@ def _per_trial(t) -> dict:
             "gt_nd": sum(b <= a + GT_TIE for a, b in gpairs), "end": trial_end(t)}
 
 
-def folds(data: str, look: int, names: list[str]) -> dict:
+def folds(data: str, look: int, names: list[str], variants: str = "8b") -> dict:
     from gaitloop.cli.sim import _load_dataset
     from gaitloop.core.model import Hyperparameters
     from gaitloop.services.tidy import read_tidy
@@ -257,11 +260,11 @@ def folds(data: str, look: int, names: list[str]) -> dict:
     ds = _load_dataset(data)
     tables = read_tidy(data)
     subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
-    out: dict = {"look": look, "folds": {}}
+    out: dict = {"look": look, "variants": variants, "folds": {}}
     for fold in names:
         codes = [f"S-{i:02d}" for i in FOLDS[fold]]
         model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
-        res = run_fold(model, [subjects[c] for c in codes], MAX_STEPS_VARIANTS, seed=look)
+        res = run_fold(model, [subjects[c] for c in codes], VARIANT_SETS[variants], seed=look)
         out["folds"][fold] = {n: [_per_trial(t) for t in tr] for n, tr in res.items()}
     return out
 
@@ -320,8 +323,10 @@ def main(argv: list[str]) -> None:
         out = offline(rest[0], rest[1:])
     elif cmd == "waveform":
         out = waveform(rest[0])
-    elif cmd == "folds":
-        out = folds(rest[0], int(rest[1]), rest[2:])
+    elif cmd == "folds":  # folds DATA LOOK FOLD... [--set 8b|8c]
+        sets = [a for a in rest if a.startswith("--set=")]
+        args = [a for a in rest if not a.startswith("--set=")]
+        out = folds(args[0], int(args[1]), args[2:], sets[0].split("=", 1)[1] if sets else "8b")
     elif cmd == "pool":
         out = pool(rest)
     else:
