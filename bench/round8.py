@@ -7,7 +7,7 @@ estimate's error. A research script, not a benchmark (``make bench`` runs ``benc
     python bench/round8.py offline DATA SPEC...    cross-fitted error of IPG estimator variants
     python bench/round8.py waveform DATA           the same, with cycle-binned torque/power curves
     python bench/round8.py folds DATA LOOK FOLD... [--set=8b|8c]  forward variants on dev folds
-    python bench/round8.py pool FILE...            round 8b: pooled table + paired tests of folds
+    python bench/round8.py pool FILE...            pooled table + paired tests of `folds` outputs
 
 ``ceiling`` and ``noise`` build the test subjects, raters and trial streams exactly as
 ``gaitloop simulate trials --subjects 10 --seed SEED`` does; they train and tune nothing. ``esterr``
