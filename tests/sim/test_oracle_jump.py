@@ -106,3 +106,9 @@ def test_one_step_without_the_rated_stop_moves_as_the_oracle() -> None:
         b = OracleRecommender(TARGET).recommend(ctx)
         assert (a.setting, a.direction, a.stop, a.reason) == (b.setting, b.direction, b.stop, b.reason)
         np.testing.assert_allclose(a.proposed, b.proposed)
+
+
+def test_default_move_sizes_are_forwards() -> None:
+    from gaitloop.core.forward_model import ForwardConfig
+
+    assert JumpOracleRecommender(TARGET).max_steps == tuple(ForwardConfig().max_steps)

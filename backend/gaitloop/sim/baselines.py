@@ -83,15 +83,12 @@ class OracleRecommender:
         return _step(ctx, self.name, [(SETTING_KEYS[i], int(np.sign(gaps[i]))) for i in order])
 
 
-# forward's default move sizes (core.forward_model.ForwardConfig.max_steps), SETTINGS order
-_JUMP_MAX_STEPS = (2, 2, 2, 2, 2, 2, 3)
-
-
 class JumpOracleRecommender:
     """Steps towards the hidden optimum ``target`` (physical (7,)) with multi-step moves.
 
     The setting with the largest gap in grid steps (≥ 0.5) moves by round(|gap|) grid steps, at
-    most ``max_steps[k]`` (per setting, SETTINGS order; forward's defaults), fewer where the device
+    most ``max_steps[k]`` (per setting, SETTINGS order; None: ``forward``'s default
+    ``ForwardConfig.max_steps``, 2 grid steps, BWS 3), fewer where the device
     range, the subject's bounds or a lock end the move; the next-largest gap when a setting cannot
     move at all. Stops ("converged") when the therapist rated all four phases 3 or every gap is
     below half a grid step; "blocked" when nothing can move. ``stop_when_rated=False`` leaves
@@ -100,9 +97,12 @@ class JumpOracleRecommender:
 
     name = "oracle_jump"
 
-    def __init__(self, target: np.ndarray, max_steps: Sequence[int] = _JUMP_MAX_STEPS, *,
+    def __init__(self, target: np.ndarray, max_steps: Sequence[int] | None = None, *,
                  stop_when_rated: bool = True) -> None:
+        from gaitloop.core.forward_model import ForwardConfig
+
         self.target = np.asarray(target, dtype=float)
+        max_steps = ForwardConfig().max_steps if max_steps is None else max_steps
         if len(max_steps) != len(SETTINGS) or min(max_steps) < 1:
             raise ValueError("max_steps needs one positive count per setting")
         self.max_steps = tuple(int(n) for n in max_steps)
