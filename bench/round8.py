@@ -79,20 +79,25 @@ def esterr(data: str, fold: str) -> dict:
     from gaitloop.sim.physiology import ipg_settings
     from gaitloop.sim.tuning import training_subjects
 
-    rows: list[tuple[np.ndarray, np.ndarray]] = []
+    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     now: dict = {}
-    aim, trial = forward.target_step, dev.seeded_trial
+    aim, trial, pooled = forward.target_step, dev.seeded_trial, forward.pooled_ipg
+
+    def recording_pool(*a, **k):
+        now["prior"] = pooled(*a, **k)  # the estimate before the ratings' update (normalised)
+        return now["prior"]
 
     def recording_aim(est_norm, current, *a, **k):
         truth = ipg_settings(now["subject"])
-        rows.append(((denormalise(np.asarray(est_norm)) - truth) / STEP, (current - truth) / STEP))
+        rows.append(((denormalise(np.asarray(est_norm)) - truth) / STEP, (current - truth) / STEP,
+                     (denormalise(np.asarray(now["prior"])) - truth) / STEP))
         return aim(est_norm, current, *a, **k)
 
     def recording_trial(subject, *a, **k):
         now["subject"] = subject
         return trial(subject, *a, **k)
 
-    forward.target_step, dev.seeded_trial = recording_aim, recording_trial
+    forward.target_step, dev.seeded_trial, forward.pooled_ipg = recording_aim, recording_trial, recording_pool
     try:
         ds = _load_dataset(data)
         tables = read_tidy(data)
@@ -101,17 +106,21 @@ def esterr(data: str, fold: str) -> dict:
         model = dev.fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
         res = dev.run_fold(model, [subjects[c] for c in codes], {"default": {}}, seed=1)
     finally:
-        forward.target_step, dev.seeded_trial = aim, trial
+        forward.target_step, dev.seeded_trial, forward.pooled_ipg = aim, trial, pooled
     err = np.array([r[0] for r in rows])
+    prior_err = np.array([r[2] for r in rows])
     gap = np.round(np.abs(np.array([r[1] for r in rows])))  # whole grid steps (both on the grid)
 
-    def rms(mask: np.ndarray) -> list[float | None]:
-        return [round(float(np.sqrt(np.mean(err[mask[:, k], k] ** 2))), 2) if mask[:, k].any() else None
+    def rms(mask: np.ndarray, e: np.ndarray = err) -> list[float | None]:
+        return [round(float(np.sqrt(np.mean(e[mask[:, k], k] ** 2))), 2) if mask[:, k].any() else None
                 for k in range(7)]
     m = summarise(res["default"])
     return {"fold": fold, "recommendations": len(rows), "rms_all": round(float(np.sqrt(np.mean(err ** 2))), 2),
             "rms": rms(np.ones_like(gap, bool)), "rms_gap_ge_2": rms(gap >= 2),
-            "rms_gap_le_1": rms(gap <= 1), "trials": {k: m[k] for k in KEYS}}
+            "rms_gap_le_1": rms(gap <= 1),
+            "prior_rms_all": round(float(np.sqrt(np.mean(prior_err ** 2))), 2),
+            "prior_rms": rms(np.ones_like(gap, bool), prior_err),
+            "prior_rms_gap_le_1": rms(gap <= 1, prior_err), "trials": {k: m[k] for k in KEYS}}
 
 
 def offline(data: str, specs: list[str]) -> dict:
