@@ -76,10 +76,10 @@ def esterr(data: str, fold: str) -> dict:
     from gaitloop.core import forward
     from gaitloop.core.model import Hyperparameters
     from gaitloop.services.tidy import read_tidy
-    from gaitloop.sim.physiology import ipg_settings
+    from gaitloop.sim.physiology import ipg_settings, preferred_settings
     from gaitloop.sim.tuning import training_subjects
 
-    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    rows: list[tuple[np.ndarray, ...]] = []
     now: dict = {}
     aim, trial, pooled = forward.target_step, dev.seeded_trial, forward.pooled_ipg
 
@@ -89,8 +89,11 @@ def esterr(data: str, fold: str) -> dict:
 
     def recording_aim(est_norm, current, *a, **k):
         truth = ipg_settings(now["subject"])
-        rows.append(((denormalise(np.asarray(est_norm)) - truth) / STEP, (current - truth) / STEP,
-                     (denormalise(np.asarray(now["prior"])) - truth) / STEP))
+        at_speed = np.array([spec.snap(float(v)) for spec, v in
+                             zip(SETTINGS, preferred_settings(now["subject"], float(current[4])), strict=True)])
+        est, prior = denormalise(np.asarray(est_norm)), denormalise(np.asarray(now["prior"]))
+        rows.append(((est - truth) / STEP, (current - truth) / STEP, (prior - truth) / STEP,
+                     (est - at_speed) / STEP, (prior - at_speed) / STEP))
         return aim(est_norm, current, *a, **k)
 
     def recording_trial(subject, *a, **k):
@@ -120,7 +123,12 @@ def esterr(data: str, fold: str) -> dict:
             "rms_gap_le_1": rms(gap <= 1),
             "prior_rms_all": round(float(np.sqrt(np.mean(prior_err ** 2))), 2),
             "prior_rms": rms(np.ones_like(gap, bool), prior_err),
-            "prior_rms_gap_le_1": rms(gap <= 1, prior_err), "trials": {k: m[k] for k in KEYS}}
+            "prior_rms_gap_le_1": rms(gap <= 1, prior_err),
+            # against the subject's physiological settings at the current treadmill speed
+            # (speed itself excluded: there the target is the current speed by definition)
+            "at_speed_rms": rms(np.ones_like(gap, bool), np.array([r[3] for r in rows])),
+            "at_speed_prior_rms": rms(np.ones_like(gap, bool), np.array([r[4] for r in rows])),
+            "trials": {k: m[k] for k in KEYS}}
 
 
 def offline(data: str, specs: list[str]) -> dict:
