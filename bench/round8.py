@@ -27,9 +27,8 @@ import numpy as np
 
 from gaitloop.core.settings import SETTINGS, denormalise, normalise
 from gaitloop.sim.baselines import JumpOracleRecommender, OracleRecommender
+from gaitloop.sim.closed_loop import unseen_draw
 from gaitloop.sim.protocols import SCENARIOS
-from gaitloop.sim.subjects import sample_subjects
-from gaitloop.sim.therapist import sample_raters
 from gaitloop.sim.trials import oracle_target, seeded_trial, summarise
 
 STEP = np.array([s.step for s in SETTINGS])
@@ -40,9 +39,7 @@ KEYS = ("reached", "apt", "improved", "not_degraded", "not_degraded_gt")
 
 def _test_trials(seed: int, make: Callable) -> dict:
     """Summary of ``make(subject, k)`` on the 10 × 10 test trials of ``simulate trials --seed``."""
-    subjects = sample_subjects(10, np.random.default_rng(np.random.SeedSequence([seed, 4242])),
-                               prefix="T")
-    profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 17])))
+    subjects, profiles = unseen_draw(10, seed)
     trials = [seeded_trial(s, j, sc, make, profiles, seed, cap=20)
               for j, s in enumerate(subjects) for sc in SCENARIOS]
     m = summarise(trials)
@@ -131,6 +128,47 @@ def esterr(data: str, fold: str) -> dict:
             "trials": {k: m[k] for k in KEYS}}
 
 
+def _cross_fit(Z: np.ndarray, Pn: np.ndarray, subj: np.ndarray, fit: Callable) -> np.ndarray:
+    """Normalised IPG estimates (N, 7), each row predicted by ``fit(A, B, P_train)`` trained on
+    the other subjects (5 folds of the sorted codes, round robin; columns standardised on the
+    training rows), clipped to [0, 1]."""
+    codes = np.unique(subj)
+    est = np.zeros_like(Pn)
+    for f in range(5):
+        te = np.isin(subj, codes[f::5])
+        mu, sd = Z[~te].mean(0), Z[~te].std(0)
+        sd[sd < 1e-12] = 1.0
+        est[te] = np.clip(fit((Z[~te] - mu) / sd, (Z[te] - mu) / sd, Pn[~te]), 0.0, 1.0)
+    return est
+
+
+def _ridge(l2: float) -> Callable:
+    """Ridge as ``fit_ipg`` (penalty ``l2`` relative to N) for :func:`_cross_fit`."""
+    def fit(A: np.ndarray, B: np.ndarray, P: np.ndarray) -> np.ndarray:
+        m = P.mean(0)
+        coef = np.linalg.solve(A.T @ A + l2 * len(A) * 1e-2 * np.eye(A.shape[1]), A.T @ (P - m))
+        return m + B @ coef
+    return fit
+
+
+def _kernel_ridge(lam: float, gamma: float) -> Callable:
+    """RBF kernel ridge (bandwidth scaled by the number of columns) for :func:`_cross_fit`."""
+    def fit(A: np.ndarray, B: np.ndarray, P: np.ndarray) -> np.ndarray:
+        def K(U, V):
+            d2 = np.sum(U ** 2, 1)[:, None] + np.sum(V ** 2, 1)[None] - 2 * U @ V.T
+            return np.exp(-gamma / U.shape[1] * d2)
+        m = P.mean(0)
+        return m + K(B, A) @ np.linalg.solve(K(A, A) + lam * np.eye(len(A)), P - m)
+    return fit
+
+
+def _errors(est: np.ndarray, P: np.ndarray, subj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(errors (N, 7), per-subject bias (7,)) in grid steps of physical estimates against P."""
+    err = (est - P) / STEP
+    bias = np.sqrt(np.mean([err[subj == c].mean(0) ** 2 for c in np.unique(subj)], axis=0))
+    return err, bias
+
+
 def offline(data: str, specs: list[str]) -> dict:
     """SPEC: ``lin:L2``, ``quad:L2``, ``inter:L2`` (ridge on [x48, s̃, height, mass] plus squared
     features / feature × setting products) or ``krr:LAMBDA:GAMMA`` (RBF kernel ridge)."""
@@ -142,42 +180,19 @@ def offline(data: str, specs: list[str]) -> dict:
     X = np.asarray(ds.features, float)[rows].reshape(rows.size, -1)
     S, P = normalise(ds.settings[rows]), normalise(ds.physiological_of_rows()[rows])
     subj, body = np.asarray(ds.subject)[rows], ds.anthropometrics_of_rows()[rows]
-    codes = np.unique(subj)
     xs = (X - X.mean(0)) / X.std(0)
     base = np.hstack([X, S, body])
-    extra = {"lin": base, "quad": np.hstack([base, xs ** 2]),
+    extra = {"lin": base, "krr": base, "quad": np.hstack([base, xs ** 2]),
              "inter": np.hstack([base, (xs[:, :, None] * ((S - S.mean(0)) / S.std(0))[:, None, :])
                                  .reshape(len(X), -1)])}
-
-    def standardise(tr, te):
-        mu, sd = tr.mean(0), tr.std(0)
-        sd[sd < 1e-12] = 1.0
-        return (tr - mu) / sd, (te - mu) / sd
-
-    def fit_predict(kind: str, a: float, b: float, tr: np.ndarray, te: np.ndarray) -> np.ndarray:
-        Z = base if kind == "krr" else extra[kind]
-        A, B = standardise(Z[tr], Z[te])
-        m = P[tr].mean(0)
-        if kind == "krr":
-            def K(U, V):
-                d2 = np.sum(U ** 2, 1)[:, None] + np.sum(V ** 2, 1)[None] - 2 * U @ V.T
-                return np.exp(-b / U.shape[1] * d2)
-            return m + K(B, A) @ np.linalg.solve(K(A, A) + a * np.eye(len(A)), P[tr] - m)
-        coef = np.linalg.solve(A.T @ A + a * len(A) * 1e-2 * np.eye(A.shape[1]), A.T @ (P[tr] - m))
-        return m + B @ coef
-
     out = {}
     for spec in specs:
         kind, *args = spec.split(":")
-        a, b = float(args[0]), float(args[1]) if len(args) > 1 else 0.0
-        est = np.zeros_like(P)
-        for f in range(5):
-            te = np.isin(subj, codes[f::5])
-            est[te] = np.clip(fit_predict(kind, a, b, ~te, te), 0.0, 1.0)
-        err = (denormalise(est) - denormalise(P)) / STEP
+        fit = _kernel_ridge(float(args[0]), float(args[1])) if kind == "krr" else _ridge(float(args[0]))
+        est = denormalise(_cross_fit(extra[kind], P, subj, fit))
+        err, bias = _errors(est, denormalise(P), subj)
         dev_true = (denormalise(P) - denormalise(S)) / STEP
-        dev_est = (denormalise(est) - denormalise(S)) / STEP
-        bias = np.sqrt(np.mean([err[subj == c].mean(0) ** 2 for c in codes], axis=0))
+        dev_est = (est - denormalise(S)) / STEP
         out[spec] = {"rms": np.sqrt((err ** 2).mean(0)).round(2).tolist(),
                      "bias": bias.round(2).tolist(),
                      "slope": [round(float(np.polyfit(dev_true[:, k], dev_est[:, k], 1)[0]), 2)
@@ -223,22 +238,11 @@ def waveform(data: str, bins: int = 20) -> dict:
         subj.append(row["subject"])
         body.append([sub.height_m, sub.mass_kg])
     X, C, S, P = np.array(x48), np.array(curves), normalise(np.array(s_walk)), np.array(ipg)
-    subj_a, codes = np.array(subj), np.unique(subj)
+    subj_a = np.array(subj)
     base = np.hstack([X, S, np.array(body)])
     out = {}
     for name, Z in (("paper_48", base), ("48_plus_curves", np.hstack([base, C]))):
-        est = np.zeros_like(P)
-        for f in range(5):
-            te = np.isin(subj_a, codes[f::5])
-            mu, sd = Z[~te].mean(0), Z[~te].std(0)
-            sd[sd < 1e-12] = 1.0
-            A, B = (Z[~te] - mu) / sd, (Z[te] - mu) / sd
-            Pn = normalise(P)
-            m = Pn[~te].mean(0)
-            coef = np.linalg.solve(A.T @ A + len(A) * 1e-2 * np.eye(A.shape[1]), A.T @ (Pn[~te] - m))
-            est[te] = denormalise(np.clip(m + B @ coef, 0.0, 1.0))
-        err = (est - P) / STEP
-        bias = np.sqrt(np.mean([err[subj_a == c].mean(0) ** 2 for c in codes], axis=0))
+        err, bias = _errors(denormalise(_cross_fit(Z, normalise(P), subj_a, _ridge(1.0))), P, subj_a)
         out[name] = {"rms": np.sqrt((err ** 2).mean(0)).round(2).tolist(),
                      "rms_mean": round(float(np.sqrt((err ** 2).mean(0)).mean()), 3),
                      "bias_mean": round(float(bias.mean()), 3)}

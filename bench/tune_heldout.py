@@ -81,9 +81,8 @@ def closed_loop(task: tuple[str, str, dict[str, float] | None, int, int]) -> tup
     """Trials of one configuration; seeded exactly as ``gaitloop.sim.closed_loop``."""
     from gaitloop.core.model import train_model
     from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender
+    from gaitloop.sim.closed_loop import unseen_draw
     from gaitloop.sim.protocols import SCENARIOS
-    from gaitloop.sim.subjects import sample_subjects
-    from gaitloop.sim.therapist import sample_raters
     from gaitloop.sim.trials import seeded_trial, summarise
 
     data, name, hyper_kw, n_subjects, seed = task
@@ -94,8 +93,7 @@ def closed_loop(task: tuple[str, str, dict[str, float] | None, int, int]) -> tup
     else:
         model = train_model(ds, Hyperparameters(**hyper_kw), threads=1)
         make = lambda: PaperRecommender(model)
-    subjects = sample_subjects(n_subjects, np.random.default_rng(np.random.SeedSequence([seed, 4242])), prefix="T")
-    profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 17])))
+    subjects, profiles = unseen_draw(n_subjects, seed)
     trials = [seeded_trial(s, j, sc, lambda *_: make(), profiles, seed)
               for j, s in enumerate(subjects) for sc in SCENARIOS]
     m = summarise(trials)

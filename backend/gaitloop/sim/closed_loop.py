@@ -14,7 +14,7 @@ from .subjects import sample_subjects
 from .therapist import sample_raters
 from .trials import TrialResult, calibration, oracle_target, seeded_trial, summarise
 
-__all__ = ["run_study_trials", "table7"]
+__all__ = ["run_study_trials", "table7", "unseen_draw"]
 
 _BASELINE_KEYS = ("trials", "apt", "improved", "not_degraded", "improved_gt", "not_degraded_gt", "reached",
                   "ground_truth")
@@ -31,6 +31,15 @@ def table7(trials: Sequence[TrialResult], subjects) -> dict:
                      "not_degraded": m["not_degraded"]})
     m = summarise(trials)
     return {"subjects": rows, "overall": {k: m[k] for k in ("trials", "apt", "improved", "not_degraded")}}
+
+
+def unseen_draw(n_subjects: int, seed: int) -> tuple[list, list]:
+    """The unseen test subjects T-01… and the two therapist profiles of a ``simulate trials
+    --seed`` run (every strategy of the run, and anything that must pair with it, uses these)."""
+    subjects = sample_subjects(n_subjects, np.random.default_rng(np.random.SeedSequence([seed, 4242])),
+                               prefix="T")
+    profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 17])))
+    return subjects, profiles
 
 
 def run_study_trials(
@@ -77,10 +86,7 @@ def run_study_trials(
             model, tuning = tune_forward_held_out(dataset, model, list(train_subjects)[:tune_subjects],
                                                   seed=seed, cap=cap, grid=HISTORY_GRID)
     mean_settings = np.asarray(dataset.settings, dtype=float).mean(axis=0)
-    ss = np.random.SeedSequence([seed, 4242])
-    subjects = sample_subjects(n_subjects, np.random.default_rng(ss), prefix="T")
-    rater_rng = np.random.default_rng(np.random.SeedSequence([seed, 17]))
-    profiles = sample_raters(2, rater_rng)
+    subjects, profiles = unseen_draw(n_subjects, seed)
     factories = {
         "paper": lambda s, k: PaperRecommender(model),
         "heuristic": lambda s, k: HeuristicRecommender(),
