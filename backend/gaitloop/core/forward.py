@@ -71,6 +71,7 @@ import numpy as np
 
 from .control import Recommendation, StepContext
 from .forward_adapt import best_visit, estimate_bounds, revert_target, subject_offsets, visited
+from .forward_expected import expected_rating_step
 from .forward_model import (
     ForwardBundle,
     ForwardConfig,
@@ -160,9 +161,11 @@ def _gains(
 def _decide(
     r_now: np.ndarray, gains: np.ndarray, cfg: ForwardConfig, rstar: float,
     cands: list[Candidate], trial: _Trial = _Trial(), target: Candidate | None = None,
+    stop_without_target: bool = False,
 ) -> tuple[Candidate | None, str, np.ndarray]:
     """(best candidate or None, reason, best signed gain per setting) — the stop rule; ``target``
-    is the step towards the subject-IPG estimate (taken unless the ratings say stop or revert)."""
+    is the step towards the subject-IPG estimate (taken unless the ratings say stop or revert);
+    with ``stop_without_target`` no target means stop (``ForwardConfig.aim_fallback`` "stop")."""
     per_setting = np.zeros(N_SETTINGS)
     for c, g in zip(cands, gains, strict=True):
         if abs(g) > abs(per_setting[c[0]]):
@@ -174,6 +177,8 @@ def _decide(
             return trial.revert, "step", per_setting
     if target is not None:
         return target, "step", per_setting
+    if stop_without_target:
+        return None, "converged", per_setting
     if trial.done is None and np.all(r_now >= rstar + cfg.margin):
         return None, "converged", per_setting
     if not cands:
@@ -261,10 +266,21 @@ class ForwardRecommender:
             sd = cfg.posterior_sd if cfg.posterior_sd is not None else lik.sd
             sd = 1.0 if sd is None else sd
 
+        if cfg.aim not in ("gap", "rating") or cfg.aim_fallback not in ("rules", "stop"):
+            raise ValueError(f"unknown aim {cfg.aim!r} or aim_fallback {cfg.aim_fallback!r}")
+        by_rating = cfg.aim == "rating" and lik is not None
+        stop_bare = by_rating and cfg.aim_fallback == "stop"
+
         def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
             if not cfg.target or ipg is None:
                 return None
             est = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best, body)
+            if by_rating:  # round 9: the largest posterior-expected gain of the ratings sum
+                aim_sd = lik.sd if cfg.aim_sd is None else cfg.aim_sd
+                cand, _ = expected_rating_step(lik, denormalise(est), 1.0 if aim_sd is None else aim_sd,
+                                               rated, current, cands, min_gain=cfg.aim_min_gain,
+                                               step_cost=cfg.step_cost)
+                return cand
             if lik is not None and rated:  # round 6: the posterior MAP given the trial's ratings
                 est = normalise(posterior_ipg(lik, denormalise(est), sd, rated,
                                               weight=cfg.posterior_weight))
@@ -277,7 +293,7 @@ class ForwardRecommender:
         if cfg.target_bagged and main_ipg is not None and bundle.members:
             main_ipg = MedianIpg([main_ipg] + [mem.ipg for mem in bundle.members if mem.ipg])
         aim = toward(main_ipg, g_main)
-        best, reason, gains = _decide(r_now, g_main, cfg, rstar, cands, trial, aim)
+        best, reason, gains = _decide(r_now, g_main, cfg, rstar, cands, trial, aim, stop_bare)
         target = bundle.meta.get("mean_settings")
         if (best is None and reason == "converged" and trial.done is not None
                 and not np.all(trial.done) and cfg.stuck_fallback == "mean_reversion"
@@ -289,7 +305,7 @@ class ForwardRecommender:
             choices = []
             for mem, (r_m, g_m) in zip(bundle.members, evals, strict=True):
                 b, _, _ = _decide(r_m, g_m, cfg, rstar, cands, trial,
-                                  toward(mem.ipg if bundle.ipg is not None else None, g_m))
+                                  toward(mem.ipg if bundle.ipg is not None else None, g_m), stop_bare)
                 choices.append(None if b is None else (b[0], b[1]))
             confidence = float(np.mean([c == mine for c in choices]))
             if (best is not None and best is not trial.revert and confidence < cfg.unsure_below

@@ -179,6 +179,17 @@ class ForwardConfig:
     # is below this minimum (scalar, or one per setting in SETTINGS order, e.g. BWS only) is not a
     # target; when no setting qualifies the utility / local-search / stop rules decide (0: off)
     target_min_gap: float | tuple[float, ...] = 0.0
+    # round 9 (core.forward_expected): how the step towards the IPG is chosen. "gap": the
+    # setting with the largest estimated gap (rounds 1–8); "rating": the candidate with the
+    # largest posterior-expected gain of the ratings sum (needs the bundle's likelihood and
+    # ``posterior``; without them "gap"). ``aim_sd`` is the prior sd of that expectation (grid
+    # steps; None: the estimator's cross-fitted sd), ``aim_min_gain`` the gain (ratings-sum
+    # points) a candidate needs; below it ``aim_fallback`` "rules" leaves the choice to the
+    # utility and local-search rules, "stop" stops.
+    aim: str = "gap"
+    aim_sd: float | None = None
+    aim_min_gain: float = 0.05
+    aim_fallback: str = "rules"
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

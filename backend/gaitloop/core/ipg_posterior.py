@@ -163,7 +163,7 @@ def cross_fitted_sd(errors: np.ndarray) -> np.ndarray:
 
 def posterior_ipg(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndarray | float,
                   visits: Sequence[tuple[np.ndarray, np.ndarray]], *, weight: float = 1.0,
-                  ) -> np.ndarray:
+                  bias_sd: float | None = None) -> np.ndarray:
     """MAP of the subject's IPG (physical (7,)) given the trial's rated visits.
 
     Args:
@@ -172,6 +172,10 @@ def posterior_ipg(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndarray 
         sd: prior sd in grid steps, (7,) or a scalar for all settings (> 0).
         visits: (physical settings (7,), ratings (4,)) of every rated visit of the trial.
         weight: w, the likelihood's weight (1: the model as fitted; < 1 tempers it).
+        bias_sd: when given (> 0, latent units), the trial's rater gets a bias b ~ N(0, bias_sd²)
+            shared by all the trial's ratings (u_j − b: b > 0 a stricter rater), estimated with q
+            and marginalised by the joint MAP. The fitted likelihood pools all raters, so
+            without it a strict rater's 2s all read as "far from the IPG" (round 9).
 
     Returns:
         The MAP in physical units, inside the device range; the prior mean without visits.
@@ -183,17 +187,28 @@ def posterior_ipg(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndarray 
     S = np.stack([np.asarray(s, float) for s, _ in visits]) / SETTING_STEPS  # (n, 7)
     R = np.stack([np.asarray(r, int) for _, r in visits])  # (n, 4)
 
-    def f(q: np.ndarray) -> tuple[float, np.ndarray]:
+    with_bias = bias_sd is not None
+    if with_bias and not bias_sd > 0:
+        raise ValueError(f"bias_sd must be > 0, got {bias_sd}")
+
+    def f(x: np.ndarray) -> tuple[float, np.ndarray]:
+        q, b = (x[:N_SETTINGS], x[N_SETTINGS]) if with_bias else (x, 0.0)
         d = S - q
-        ll, du, _ = _terms(lik.latent(d), lik.theta, lik.delta, R)
+        ll, du, _ = _terms(lik.latent(d) - b, lik.theta, lik.delta, R)
         # ∂u_j/∂q_k = 2 A_jk d_k
         g_ll = 2.0 * np.einsum("vj,jk,vk->k", du, lik.A, d)
         z = (q - q0) / sig
-        return 0.5 * float(z @ z) - weight * float(ll.sum()), z / sig - weight * g_ll
+        val, g = 0.5 * float(z @ z) - weight * float(ll.sum()), z / sig - weight * g_ll
+        if not with_bias:
+            return val, g
+        zb = b / bias_sd
+        return val + 0.5 * zb * zb, np.append(g, zb / bias_sd + weight * float(du.sum()))
 
     bounds = list(zip(SETTING_LO / SETTING_STEPS, SETTING_HI / SETTING_STEPS, strict=True))
-    res = minimize(f, q0, jac=True, method="L-BFGS-B", bounds=bounds)
-    return np.clip(res.x * SETTING_STEPS, SETTING_LO, SETTING_HI)
+    x0 = np.append(q0, 0.0) if with_bias else q0
+    res = minimize(f, x0, jac=True, method="L-BFGS-B",
+                   bounds=bounds + [(None, None)] if with_bias else bounds)
+    return np.clip(res.x[:N_SETTINGS] * SETTING_STEPS, SETTING_LO, SETTING_HI)
 
 
 def rated_visits(ctx: Any) -> list[tuple[np.ndarray, np.ndarray]]:
