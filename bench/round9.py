@@ -3,7 +3,10 @@ about the subject's IPG. A research script, not a benchmark (``make bench`` runs
 
     python bench/round9.py info DATA FOLD [REPS]   posterior error after n rated probe visits
     python bench/round9.py sensitivity DATA FOLD   rating sum at 0, ±1, ±2 grid steps off the IPG
-    python bench/round9.py folds DATA LOOK FOLD... forward's ``aim`` variants on dev folds
+    python bench/round9.py observations DATA       Table VI observations noticed 1–2 steps off the IPG
+    python bench/round9.py folds DATA LOOK FOLD... [--set=9|9x|9b]  forward's ``aim`` variants
+    python bench/round9.py stop11 DATA LOOK FOLD   forward stopping once the ratings sum is ≥ 11
+    python bench/round9.py bysum DATA LOOK FOLD    forward's adaptations by the ratings sum before
     python bench/round9.py pool FILE...            pooled table + paired tests (bench/round8.py)
 
 ``info`` takes the development fold's subjects (held out of the fit, folds A–D = S-09…S-40 of a
@@ -171,9 +174,133 @@ def sensitivity(data: str, fold: str, walks: int = 40) -> dict:
     return {"fold": fold, "walks_per_point": 2 * walks, "settings": out}
 
 
+def observations(data: str, walks: int = 10) -> dict:
+    """Share of walks 1–2 grid steps off the IPG (one setting at a time; folds A and B, two
+    raters) in which the virtual therapist notices any Table VI observation, and in which a noticed
+    observation's Table VI rule names the right fix (that setting back towards the IPG) or the
+    wrong one (further away)."""
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.physiology import ipg_settings
+    from gaitloop.sim.protocols import HEURISTIC_RULES
+    from gaitloop.sim.therapist import VirtualTherapist, sample_raters, view_walk
+    from gaitloop.sim.tuning import training_subjects
+
+    tables = read_tidy(data)
+    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([1, 6160])))
+    out: dict = {}
+    for k, spec in enumerate(SETTINGS):
+        out[spec.key] = {}
+        for o in (-2, -1, 1, 2):
+            seen = right = wrong = n = 0
+            for i in [*FOLDS["A"], *FOLDS["B"]]:
+                s = subjects[f"S-{i:02d}"]
+                u = _snap(ipg_settings(s))
+                u[k] += o * STEP[k]
+                u = np.clip(u, LO, HI)
+                for r, prof in enumerate(profiles):
+                    ther = VirtualTherapist(prof, np.random.default_rng([i, k, o + 5, r]))
+                    walk = np.random.default_rng([i, k, o + 5, r, 1])
+                    for _ in range(walks):
+                        noticed = ther.observation_salience(view_walk(s, u, walk))
+                        fixes = {f for name in noticed for f in HEURISTIC_RULES[name]}
+                        n += 1
+                        seen += bool(noticed)
+                        right += (spec.key, -int(np.sign(o))) in fixes
+                        wrong += (spec.key, int(np.sign(o))) in fixes
+            out[spec.key][str(o)] = {"any": round(seen / n, 3), "right_fix": round(right / n, 3),
+                                     "wrong_fix": round(wrong / n, 3)}
+    return {"walks_per_point": 16 * 2 * walks, "settings": out}
+
+
+def stop11(data: str, look: int, fold: str) -> dict:
+    """Exploratory: ``forward`` as it is, but stopping once the ratings sum has been ≥ 11 (three
+    phases rated 3, one 2) on more than ``after`` consecutive visits (after = 0, 1, 2); the
+    therapist then watches the final settings once more (``run_trial``)."""
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core.forward import ForwardRecommender
+    from gaitloop.core.model import Hyperparameters
+    from gaitloop.core.recommendation import Recommendation
+    from gaitloop.core.settings import as_array
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.dev_folds import fold_model, run_fold
+    from gaitloop.sim.trials import summarise
+    from gaitloop.sim.tuning import training_subjects
+
+    ds = _load_dataset(data)
+    tables = read_tidy(data)
+    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
+    model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+
+    class Stop11:
+        name = "forward"
+
+        def __init__(self, after: int) -> None:
+            self.rec = ForwardRecommender(model, model.forward.config, ensemble=False)
+            self.after = after
+
+        def recommend(self, ctx):
+            sums = [int(np.sum(v.ratings)) for v in ctx.history if v.ratings is not None]
+            run = 0
+            for v in reversed([*sums, int(np.sum(ctx.ratings))]):
+                if v < 11:
+                    break
+                run += 1
+            if run > self.after:
+                cur = as_array(ctx.settings)
+                return Recommendation(None, 0, True, np.zeros(7), cur, cur, strategy="forward",
+                                      reason="converged")
+            return self.rec.recommend(ctx)
+
+    extra = {f"s11_after{a}": (lambda s, k, a=a: Stop11(a)) for a in (0, 1, 2)}
+    res = run_fold(model, [subjects[c] for c in codes], {"off": {}}, seed=look, extra=extra)
+    keys = ("reached", "apt", "improved", "not_degraded", "not_degraded_gt")
+    return {"look": look, "fold": fold,
+            **{n: {**{k: summarise(tr)[k] for k in keys}, "adaptations": sum(t.adaptations for t in tr)}
+               for n, tr in res.items()}}
+
+
+def bysum(data: str, look: int, fold: str) -> dict:
+    """``forward``'s adaptations on a development fold by the ratings sum before them: how many,
+    and the share after which the sum did not fall (not degraded)."""
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core.model import Hyperparameters
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.dev_folds import fold_model, run_fold
+    from gaitloop.sim.tuning import training_subjects
+
+    ds = _load_dataset(data)
+    tables = read_tidy(data)
+    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
+    model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+    res = run_fold(model, [subjects[c] for c in codes], {"off": {}}, seed=look)
+    counts: dict[int, list[int]] = {}
+    for t in res["off"]:
+        for a, b in zip(t.steps[:-1], t.steps[1:], strict=True):
+            c = counts.setdefault(int(a.ratings.sum()), [0, 0])
+            c[0] += 1
+            c[1] += int(b.ratings.sum()) >= int(a.ratings.sum())
+    return {"look": look, "fold": fold,
+            "from_sum": {str(k): {"adaptations": n, "not_degraded": round(100 * nd / n, 1)}
+                         for k, (n, nd) in sorted(counts.items())}}
+
+
 # round 9 (pre-registered before the looks 1 and 2): how the step towards the IPG is chosen
 AIM_VARIANTS = {"off": {}, "rating": {"aim": "rating"},
                 "rating_stop": {"aim": "rating", "aim_fallback": "stop"}}
+# round 9b: the gap rule far from the estimate, the ratings' view near it (exploratory look 101)
+AIM_NEAR = {"off": {}, "near15": {"aim": "rating", "aim_near": 1.5},
+            "near2": {"aim": "rating", "aim_near": 2.0},
+            "near2_stop": {"aim": "rating", "aim_near": 2.0, "aim_fallback": "stop"}}
+# the exploratory look before the pre-registration (look 101, folds A and B)
+AIM_EXPLORED = {"off": {}, "rating_sd05": {"aim": "rating", "aim_sd": 0.5},
+                "rating_sd03": {"aim": "rating", "aim_sd": 0.3},
+                "rating_stop001": {"aim": "rating", "aim_fallback": "stop", "aim_min_gain": 0.01},
+                "rating_stop0": {"aim": "rating", "aim_fallback": "stop", "aim_min_gain": 0.0},
+                "rating_sd05_stop001": {"aim": "rating", "aim_sd": 0.5, "aim_fallback": "stop",
+                                        "aim_min_gain": 0.01}}
 
 
 def main(argv: list[str]) -> None:
@@ -182,12 +309,20 @@ def main(argv: list[str]) -> None:
         out = info(rest[0], rest[1], *(int(v) for v in rest[2:3]))
     elif cmd == "sensitivity":
         out = sensitivity(rest[0], rest[1])
+    elif cmd == "observations":
+        out = observations(rest[0])
+    elif cmd == "bysum":
+        out = bysum(rest[0], int(rest[1]), rest[2])
+    elif cmd == "stop11":
+        out = stop11(rest[0], int(rest[1]), rest[2])
     elif cmd in ("folds", "pool"):
         import round8  # bench/ is on sys.path when run as a script
 
-        round8.VARIANT_SETS["9"] = AIM_VARIANTS
-        out = (round8.folds(rest[0], int(rest[1]), rest[2:], "9") if cmd == "folds"
-               else round8.pool(rest))
+        round8.VARIANT_SETS.update({"9": AIM_VARIANTS, "9x": AIM_EXPLORED, "9b": AIM_NEAR})
+        sets = [a.split("=", 1)[1] for a in rest if a.startswith("--set=")]
+        args = [a for a in rest if not a.startswith("--set=")]
+        out = (round8.folds(args[0], int(args[1]), args[2:], sets[0] if sets else "9")
+               if cmd == "folds" else round8.pool(args))
     else:
         raise SystemExit(__doc__)
     print(json.dumps(out))

@@ -95,7 +95,7 @@ from .ipg_model import IpgModel
 from .ipg_posterior import posterior_ipg, rated_visits
 from .phases import PHASES
 from .reward import RewardModel
-from .settings import N_SETTINGS, SETTING_KEYS, as_array, denormalise, normalise
+from .settings import N_SETTINGS, SETTING_KEYS, SETTING_STEPS, as_array, denormalise, normalise
 
 __all__ = [
     "ForwardBundle",
@@ -274,19 +274,27 @@ class ForwardRecommender:
         def toward(ipg: IpgModel | None, g: np.ndarray) -> Candidate | None:
             if not cfg.target or ipg is None:
                 return None
-            est = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best, body)
-            if by_rating:  # round 9: the largest posterior-expected gain of the ratings sum
+            prior = pooled_ipg(ipg, m.scale, ctx, cfg.ipg_pool, cfg.ipg_best, body)
+
+            def by_expected_rating() -> Candidate | None:  # round 9
                 aim_sd = lik.sd if cfg.aim_sd is None else cfg.aim_sd
-                cand, _ = expected_rating_step(lik, denormalise(est), 1.0 if aim_sd is None else aim_sd,
-                                               rated, current, cands, min_gain=cfg.aim_min_gain,
+                cand, _ = expected_rating_step(lik, denormalise(prior),
+                                               1.0 if aim_sd is None else aim_sd, rated, current,
+                                               cands, min_gain=cfg.aim_min_gain,
                                                step_cost=cfg.step_cost)
                 return cand
+
+            if by_rating and cfg.aim_near <= 0:
+                return by_expected_rating()
+            est = prior
             if lik is not None and rated:  # round 6: the posterior MAP given the trial's ratings
                 est = normalise(posterior_ipg(lik, denormalise(est), sd, rated,
                                               weight=cfg.posterior_weight))
             strict = np.isfinite(lo) | np.isfinite(hi)
             if strict.any():
                 est = normalise(np.clip(denormalise(est), lo, hi))
+            if by_rating and np.max(np.abs(denormalise(est) - current) / SETTING_STEPS) < cfg.aim_near:
+                return by_expected_rating()  # near the estimate: the ratings' view decides
             return target_step(est, current, cfg, cands, g, mean_norm, strict)
 
         main_ipg = bundle.ipg

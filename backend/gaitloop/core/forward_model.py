@@ -186,10 +186,13 @@ class ForwardConfig:
     # steps; None: the estimator's cross-fitted sd), ``aim_min_gain`` the gain (ratings-sum
     # points) a candidate needs; below it ``aim_fallback`` "rules" leaves the choice to the
     # utility and local-search rules, "stop" stops.
+    # With ``aim_near`` > 0 the "rating" rule applies only once every estimated gap (posterior
+    # MAP) is below ``aim_near`` grid steps, the "gap" rule before that.
     aim: str = "gap"
     aim_sd: float | None = None
     aim_min_gain: float = 0.05
     aim_fallback: str = "rules"
+    aim_near: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
