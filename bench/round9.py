@@ -7,6 +7,7 @@ about the subject's IPG. A research script, not a benchmark (``make bench`` runs
     python bench/round9.py folds DATA LOOK FOLD... [--set=9|9x|9b]  forward's ``aim`` variants
     python bench/round9.py stop11 DATA LOOK FOLD   forward stopping once the ratings sum is ≥ 11
     python bench/round9.py bysum DATA LOOK FOLD    forward's adaptations by the ratings sum before
+    python bench/round9.py moves DATA LOOK FOLD    adaptations per setting and end gaps, off vs rating
     python bench/round9.py pool FILE...            pooled table + paired tests (bench/round8.py)
 
 ``info`` takes the development fold's subjects (held out of the fit, folds A–D = S-09…S-40 of a
@@ -287,6 +288,34 @@ def bysum(data: str, look: int, fold: str) -> dict:
                          for k, (n, nd) in sorted(counts.items())}}
 
 
+def moves(data: str, look: int, fold: str) -> dict:
+    """Adaptations per setting and the mean |gap| to the IPG at the end of the trial (grid steps),
+    per setting, for ``off`` and ``aim = "rating"`` on a development fold."""
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core.model import Hyperparameters
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.dev_folds import fold_model, run_fold
+    from gaitloop.sim.physiology import ipg_settings
+    from gaitloop.sim.tuning import training_subjects
+
+    ds = _load_dataset(data)
+    tables = read_tidy(data)
+    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
+    model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+    res = run_fold(model, [subjects[c] for c in codes], {"off": {}, "rating": {"aim": "rating"}},
+                   seed=look)
+    out: dict = {"look": look, "fold": fold}
+    for name, trials in res.items():
+        moved = [st.setting for t in trials for st in t.steps if st.setting]
+        end = np.array([np.abs((t.steps[-1].settings - ipg_settings(subjects[t.subject])) / STEP)
+                        for t in trials])
+        out[name] = {"adaptations": {sp.key: moved.count(sp.key) for sp in SETTINGS},
+                     "end_gap": {sp.key: round(float(v), 2) for sp, v in zip(SETTINGS, end.mean(0),
+                                                                             strict=True)}}
+    return out
+
+
 # round 9 (pre-registered before the looks 1 and 2): how the step towards the IPG is chosen
 AIM_VARIANTS = {"off": {}, "rating": {"aim": "rating"},
                 "rating_stop": {"aim": "rating", "aim_fallback": "stop"}}
@@ -311,6 +340,8 @@ def main(argv: list[str]) -> None:
         out = sensitivity(rest[0], rest[1])
     elif cmd == "observations":
         out = observations(rest[0])
+    elif cmd == "moves":
+        out = moves(rest[0], int(rest[1]), rest[2])
     elif cmd == "bysum":
         out = bysum(rest[0], int(rest[1]), rest[2])
     elif cmd == "stop11":

@@ -122,6 +122,13 @@ def test_the_rating_aim_in_the_strategy(trained) -> None:
     a = ForwardRecommender(bare, base, ensemble=False).recommend(ctx)
     b = ForwardRecommender(bare, replace(base, aim="gap"), ensemble=False).recommend(ctx)
     assert (a.setting, a.direction) == (b.setting, b.direction)
+    # aim_near: the rating rule only once every estimated gap is below it, the gap rule before
+    def pick(cfg):
+        r = ForwardRecommender(model, cfg, ensemble=False).recommend(ctx)
+        return r.setting, r.direction, r.stop, r.proposed.tolist()
+    assert pick(base) != pick(replace(base, aim="gap"))  # so the two identities below say something
+    assert pick(replace(base, aim_near=1e9)) == pick(base)
+    assert pick(replace(base, aim_near=1e-9)) == pick(replace(base, aim="gap"))
     with pytest.raises(ValueError):
         ForwardRecommender(model, replace(base, aim="nearest"), ensemble=False).recommend(ctx)
     with pytest.raises(ValueError):
