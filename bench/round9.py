@@ -39,6 +39,27 @@ def _snap(u: np.ndarray) -> np.ndarray:
     return np.array([spec.snap(float(v)) for spec, v in zip(SETTINGS, u, strict=True)])
 
 
+def _training_subjects(data: str) -> dict:
+    """The study's training subjects by code, regenerated from its seed."""
+    from gaitloop.services.tidy import read_tidy
+    from gaitloop.sim.tuning import training_subjects
+
+    tables = read_tidy(data)
+    return {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+
+
+def _fold(data: str, fold: str) -> tuple:
+    """(paper model + forward bundle refitted without the fold, the fold's subjects)."""
+    from gaitloop.cli.sim import _load_dataset
+    from gaitloop.core.model import Hyperparameters
+    from gaitloop.sim.dev_folds import fold_model
+
+    subjects = _training_subjects(data)
+    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
+    model = fold_model(_load_dataset(data), Hyperparameters(), codes, members=0, seed=1)
+    return model, [subjects[c] for c in codes]
+
+
 def _design(name: str, base: np.ndarray, n: int, rng: np.random.Generator) -> list[np.ndarray]:
     """n visit settings (physical, on the grid, in range) around ``base``; the first is base."""
     out = [base.copy()]
@@ -62,24 +83,15 @@ def _design(name: str, base: np.ndarray, n: int, rng: np.random.Generator) -> li
 
 
 def info(data: str, fold: str, reps: int = 3) -> dict:
-    import gaitloop.sim.dev_folds as dev
-    from gaitloop.cli.sim import _load_dataset
     from gaitloop.core.features import extract_features
     from gaitloop.core.ipg_posterior import posterior_ipg
-    from gaitloop.core.model import Hyperparameters
-    from gaitloop.services.tidy import read_tidy
     from gaitloop.sim.physiology import ipg_settings
     from gaitloop.sim.plant import VirtualLokomat
     from gaitloop.sim.study import RATED_S, TRANSIENT_S
     from gaitloop.sim.subjects import chart_body
     from gaitloop.sim.therapist import VirtualTherapist, sample_raters, view_walk
-    from gaitloop.sim.tuning import training_subjects
 
-    ds = _load_dataset(data)
-    tables = read_tidy(data)
-    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
-    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
-    model = dev.fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+    model, fold_subjects = _fold(data, fold)
     bundle = model.forward
     lik, ipg = bundle.posterior, bundle.ipg
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([1, 6160])))
@@ -89,8 +101,8 @@ def info(data: str, fold: str, reps: int = 3) -> dict:
               "fitted+bias0.5": (lik.sd, 0.5), "fitted+bias1": (lik.sd, 1.0)}
     err: dict[str, list[np.ndarray]] = {}
     prior_err, rated3 = [], []
-    for code in codes:
-        s = subjects[code]
+    for s in fold_subjects:
+        code = s.code
         p = ipg_settings(s)
         body = chart_body(s)
         for r, prof in enumerate(profiles):
@@ -137,13 +149,10 @@ def sensitivity(data: str, fold: str, walks: int = 40) -> dict:
     """Mean and sd of the ratings sum (4..12) and the share of walks rated all 3, at the
     subject's grid-snapped IPG and at 1 and 2 grid steps either side of it in one setting at a
     time (fold subjects, two raters, ``walks`` bouts each; ratings only, no recording)."""
-    from gaitloop.services.tidy import read_tidy
     from gaitloop.sim.physiology import ipg_settings
     from gaitloop.sim.therapist import VirtualTherapist, sample_raters, view_walk
-    from gaitloop.sim.tuning import training_subjects
 
-    tables = read_tidy(data)
-    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    subjects = _training_subjects(data)
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([1, 6160])))
     offsets = (-2, -1, 0, 1, 2)
     sums = np.zeros((len(FOLDS[fold]), 7, len(offsets), 2 * walks))
@@ -180,14 +189,11 @@ def observations(data: str, walks: int = 10) -> dict:
     raters) in which the virtual therapist notices any Table VI observation, and in which a noticed
     observation's Table VI rule names the right fix (that setting back towards the IPG) or the
     wrong one (further away)."""
-    from gaitloop.services.tidy import read_tidy
     from gaitloop.sim.physiology import ipg_settings
     from gaitloop.sim.protocols import HEURISTIC_RULES
     from gaitloop.sim.therapist import VirtualTherapist, sample_raters, view_walk
-    from gaitloop.sim.tuning import training_subjects
 
-    tables = read_tidy(data)
-    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
+    subjects = _training_subjects(data)
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([1, 6160])))
     out: dict = {}
     for k, spec in enumerate(SETTINGS):
@@ -218,21 +224,13 @@ def stop11(data: str, look: int, fold: str) -> dict:
     """Exploratory: ``forward`` as it is, but stopping once the ratings sum has been ≥ 11 (three
     phases rated 3, one 2) on more than ``after`` consecutive visits (after = 0, 1, 2); the
     therapist then watches the final settings once more (``run_trial``)."""
-    from gaitloop.cli.sim import _load_dataset
     from gaitloop.core.forward import ForwardRecommender
-    from gaitloop.core.model import Hyperparameters
     from gaitloop.core.recommendation import Recommendation
     from gaitloop.core.settings import as_array
-    from gaitloop.services.tidy import read_tidy
-    from gaitloop.sim.dev_folds import fold_model, run_fold
+    from gaitloop.sim.dev_folds import run_fold
     from gaitloop.sim.trials import summarise
-    from gaitloop.sim.tuning import training_subjects
 
-    ds = _load_dataset(data)
-    tables = read_tidy(data)
-    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
-    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
-    model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
+    model, fold_subjects = _fold(data, fold)
 
     class Stop11:
         name = "forward"
@@ -255,7 +253,7 @@ def stop11(data: str, look: int, fold: str) -> dict:
             return self.rec.recommend(ctx)
 
     extra = {f"s11_after{a}": (lambda s, k, a=a: Stop11(a)) for a in (0, 1, 2)}
-    res = run_fold(model, [subjects[c] for c in codes], {"off": {}}, seed=look, extra=extra)
+    res = run_fold(model, fold_subjects, {"off": {}}, seed=look, extra=extra)
     keys = ("reached", "apt", "improved", "not_degraded", "not_degraded_gt")
     return {"look": look, "fold": fold,
             **{n: {**{k: summarise(tr)[k] for k in keys}, "adaptations": sum(t.adaptations for t in tr)}
@@ -265,18 +263,10 @@ def stop11(data: str, look: int, fold: str) -> dict:
 def bysum(data: str, look: int, fold: str) -> dict:
     """``forward``'s adaptations on a development fold by the ratings sum before them: how many,
     and the share after which the sum did not fall (not degraded)."""
-    from gaitloop.cli.sim import _load_dataset
-    from gaitloop.core.model import Hyperparameters
-    from gaitloop.services.tidy import read_tidy
-    from gaitloop.sim.dev_folds import fold_model, run_fold
-    from gaitloop.sim.tuning import training_subjects
+    from gaitloop.sim.dev_folds import run_fold
 
-    ds = _load_dataset(data)
-    tables = read_tidy(data)
-    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
-    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
-    model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
-    res = run_fold(model, [subjects[c] for c in codes], {"off": {}}, seed=look)
+    model, fold_subjects = _fold(data, fold)
+    res = run_fold(model, fold_subjects, {"off": {}}, seed=look)
     counts: dict[int, list[int]] = {}
     for t in res["off"]:
         for a, b in zip(t.steps[:-1], t.steps[1:], strict=True):
@@ -291,24 +281,16 @@ def bysum(data: str, look: int, fold: str) -> dict:
 def moves(data: str, look: int, fold: str) -> dict:
     """Adaptations per setting and the mean |gap| to the IPG at the end of the trial (grid steps),
     per setting, for ``off`` and ``aim = "rating"`` on a development fold."""
-    from gaitloop.cli.sim import _load_dataset
-    from gaitloop.core.model import Hyperparameters
-    from gaitloop.services.tidy import read_tidy
-    from gaitloop.sim.dev_folds import fold_model, run_fold
+    from gaitloop.sim.dev_folds import run_fold
     from gaitloop.sim.physiology import ipg_settings
-    from gaitloop.sim.tuning import training_subjects
 
-    ds = _load_dataset(data)
-    tables = read_tidy(data)
-    subjects = {s.code: s for s in training_subjects(int(tables.metadata["seed"]), tables.subjects)}
-    codes = [f"S-{i:02d}" for i in FOLDS[fold]]
-    model = fold_model(ds, Hyperparameters(), codes, members=0, seed=1)
-    res = run_fold(model, [subjects[c] for c in codes], {"off": {}, "rating": {"aim": "rating"}},
-                   seed=look)
+    model, fold_subjects = _fold(data, fold)
+    by_code = {s.code: s for s in fold_subjects}
+    res = run_fold(model, fold_subjects, {"off": {}, "rating": {"aim": "rating"}}, seed=look)
     out: dict = {"look": look, "fold": fold}
     for name, trials in res.items():
         moved = [st.setting for t in trials for st in t.steps if st.setting]
-        end = np.array([np.abs((t.steps[-1].settings - ipg_settings(subjects[t.subject])) / STEP)
+        end = np.array([np.abs((t.steps[-1].settings - ipg_settings(by_code[t.subject])) / STEP)
                         for t in trials])
         out[name] = {"adaptations": {sp.key: moved.count(sp.key) for sp in SETTINGS},
                      "end_gap": {sp.key: round(float(v), 2) for sp, v in zip(SETTINGS, end.mean(0),

@@ -2,7 +2,7 @@
 
 Round 9 measured that the ratings are nearly blind to a one-grid-step deviation from the IPG in
 four of the seven settings (knee ROM, knee offset, orthosis speed, BWS: all four phases still
-rated 3 in 85–95 % of walks) while hip ROM, hip offset and speed show one. ``forward``'s step
+rated 3 in 78–97 % of walks) while hip ROM, hip offset and speed show one. ``forward``'s step
 towards the IPG estimate moves the setting with the largest estimated gap in grid steps, whatever
 the ratings can see of it, and whatever the estimate's uncertainty. This module instead scores
 every candidate by the expected ratings sum after it, averaged over the subject's IPG given
@@ -24,7 +24,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .ipg_posterior import RatingLikelihood, _terms
+from .ipg_posterior import RatingLikelihood
 from .settings import N_SETTINGS, SETTING_STEPS
 
 __all__ = ["expected_rating_step", "expected_rating_sums", "posterior_samples"]
@@ -56,8 +56,7 @@ def posterior_samples(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndar
         S = np.stack([np.asarray(s, float) for s, _ in visits]) / SETTING_STEPS  # (v, 7)
         R = np.stack([np.asarray(r, int) for _, r in visits])  # (v, 4)
         d = S[None, :, :] - q[:, None, :]  # (n, v, 7)
-        ll, _, _ = _terms(lik.latent(d), lik.theta, lik.delta, np.broadcast_to(R, d.shape[:2] + (4,)))
-        logw = ll.sum(axis=(1, 2))
+        logw = lik.log_probabilities(d, np.broadcast_to(R, d.shape[:2] + (4,))).sum(axis=(1, 2))
     w = np.exp(logw - logw.max())
     return q, w / w.sum()
 

@@ -106,10 +106,14 @@ class RatingLikelihood:
         p3 = expit(u - self.theta - self.delta)
         return np.stack([1.0 - p2, p2 - p3, p3], axis=-1)
 
+    def log_probabilities(self, d: np.ndarray, ratings: np.ndarray) -> np.ndarray:
+        """log P(r_j | d) (…, 4) of ratings (…, 4) 1..3 at deviations d (…, 7) in grid steps."""
+        ll, _, _ = _terms(self.latent(d), self.theta, self.delta, np.asarray(ratings, int))
+        return ll
+
     def log_likelihood(self, d: np.ndarray, ratings: np.ndarray) -> float:
         """Σ log P(r | d) over rows: d (n, 7) grid steps, ratings (n, 4) 1..3."""
-        ll, _, _ = _terms(self.latent(d), self.theta, self.delta, np.asarray(ratings, int))
-        return float(ll.sum())
+        return float(self.log_probabilities(d, ratings).sum())
 
     def to_dict(self) -> dict[str, Any]:
         return {"A": self.A.tolist(), "theta": self.theta.tolist(), "delta": self.delta.tolist(),
