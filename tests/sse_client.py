@@ -43,6 +43,13 @@ def iter_sse(response: httpx.Response) -> Iterator[SSE]:
                 eid = value
 
 
+# Last-Event-ID for a first connection that must not miss what was committed before it: every
+# persisted event of the stream is replayed. Without it, the stream opens with a ``state``
+# snapshot, and an event committed before the snapshot (a fast virtual device's recommendation,
+# say) is in that state rather than sent as an event.
+FROM_START = "0"
+
+
 def collect_until(
     client: httpx.Client, url: str, until: set[str], *, timeout_s: float = 60.0,
     last_event_id: str | None = None, skip: set[str] = frozenset({"measurement"}),

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.services import events
 from gaitloop.services.pg_bus import MAX_PAYLOAD, pack_ephemeral
+from tests.fresh_loop import run_async
 
 
 def test_persisted_events_carry_their_predecessor_and_wait_for_commit(
@@ -49,7 +50,7 @@ def test_a_full_queue_drops_plot_samples_and_flags_lost_persisted_events() -> No
         await asyncio.sleep(0)
         return flagged_by_plot, sub.queue.qsize(), sub.lagged
 
-    flagged_by_plot, size, lagged = asyncio.run(run())
+    flagged_by_plot, size, lagged = run_async(run)
     assert not flagged_by_plot and size == 1
     assert lagged  # the SSE stream re-reads the table instead
 

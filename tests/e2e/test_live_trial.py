@@ -8,13 +8,14 @@ the database; reconnecting with Last-Event-ID replays exactly what was missed.
 
 from __future__ import annotations
 
+import time
 from itertools import pairwise
 
 import httpx
 import sqlalchemy as sa
 
 from tests.conftest import LiveServer, signed_in
-from tests.sse_client import collect_until
+from tests.sse_client import FROM_START, collect_until
 
 API = "/api/v1"
 
@@ -33,8 +34,9 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
     events_url = f"{API}/trials/{tid}/events"
 
     applied = 0
-    last_id = None
+    last_id = FROM_START
     seen_ids: list[int] = []
+    stopped = False
     for step in range(4):
         evs = collect_until(clin, events_url, {"recommendation", "stop"}, timeout_s=60,
                             last_event_id=last_id)
@@ -54,12 +56,21 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
                           json={"HS": 2, "MS": 2, "TO": 3, "MSW": 2})
         assert rated.status_code == 200 and rated.json()["ratings_sum"] == 9
         if rec["stop"]:
+            stopped = True
             break
         res = clin.post(f"{API}/trials/{tid}/steps/{step}/apply", json={})
         assert res.status_code == 200, res.text
         state = res.json()
         assert state["current_settings"][rec["setting"]] == rec["proposed"][rec["setting"]]
         applied += 1
+    if not stopped:
+        # The device walks on, so the last applied change is measured too; wait for it, so that
+        # what follows does not depend on how the finish races that measurement. Which path a
+        # trial takes depends on when each change reaches the walking device (wall time).
+        evs = collect_until(clin, events_url, {"recommendation", "stop"}, timeout_s=60,
+                            last_event_id=last_id)
+        assert evs[-1].data["step"] == applied
+        seen_ids += [int(e.id) for e in evs if e.id is not None]
     # no event id twice, in increasing order
     assert seen_ids == sorted(set(seen_ids))
 
@@ -70,26 +81,35 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
     assert fin.json()["outcome"]["adaptations"] == applied
 
     engine = sa.create_engine(seeded_server.database_url)
-    with engine.connect() as conn:
-        steps = conn.execute(sa.text(
-            "SELECT idx, response, ratings_sum, applied_settings IS NOT NULL, recommendation "
-            "IS NOT NULL, condition_id, model_id FROM (SELECT \"index\" AS idx, * FROM "
-            "trial_steps WHERE trial_id = :t) ORDER BY idx"), {"t": tid}).all()
-        recs = conn.execute(sa.text(
-            "SELECT count(*) FROM recordings r JOIN trial_steps s ON s.condition_id = "
-            "r.condition_id WHERE s.trial_id = :t"), {"t": tid}).scalar()
-        audits = conn.execute(sa.text(
-            "SELECT action FROM audit WHERE action LIKE 'trial.%' ORDER BY id")).scalars().all()
+    deadline = time.monotonic() + 30
+    while True:  # a recording is stored after its recommendation went out (its own thread)
+        with engine.connect() as conn:
+            steps = conn.execute(sa.text(
+                "SELECT idx, response, ratings_sum, applied_settings IS NOT NULL, recommendation "
+                "IS NOT NULL, condition_id, model_id FROM (SELECT \"index\" AS idx, * FROM "
+                "trial_steps WHERE trial_id = :t) ORDER BY idx"), {"t": tid}).all()
+            recs = conn.execute(sa.text(
+                "SELECT count(*) FROM recordings r JOIN trial_steps s ON s.condition_id = "
+                "r.condition_id WHERE s.trial_id = :t"), {"t": tid}).scalar()
+            audits = conn.execute(sa.text(
+                "SELECT action FROM audit WHERE action LIKE 'trial.%' ORDER BY id")
+            ).scalars().all()
+        measured = [s for s in steps if s[4]]
+        if recs >= len(measured) or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
     engine.dispose()
-    measured = [s for s in steps if s[4]]
-    assert len(measured) == recs == applied + (1 if len(measured) > applied else 0)
-    assert all(s[1] == "agree" and s[2] == 9 and s[6] == 1 for s in measured)
+    # every step measured: the answered ones, and the one measured after the last change
+    assert len(measured) == recs == applied + 1
+    answered, unanswered = measured[:applied + stopped], measured[applied + stopped:]
+    assert all(s[1] == "agree" and s[2] == 9 and s[6] == 1 for s in answered)
+    assert all(s[1] is None and s[2] is None and s[6] == 1 for s in unanswered)
     # Table VII for this trial from the database: improved / not degraded over adaptations
-    sums = [s[2] for s in measured]
+    sums = [s[2] for s in answered]
     improved = sum(b > a for a, b in pairwise(sums))
     not_degraded = sum(b >= a for a, b in pairwise(sums))
     assert (improved, not_degraded) == (0, len(sums) - 1)
-    assert audits.count("trial.response") == len(measured)  # the retry wrote nothing
+    assert audits.count("trial.response") == len(answered)  # the retry wrote nothing
     assert audits[0] == "trial.start" and audits[-1] == "trial.finish"
 
 
@@ -98,12 +118,16 @@ def test_reconnect_replays_exactly_what_was_missed(seeded_server: LiveServer) ->
     tid = clin.post(f"{API}/trials", json={"subject_id": 2, "device": "virtual", "scenario": 7,
                                           "speedup": 200}).json()["id"]
     url = f"{API}/trials/{tid}/events"
-    first = collect_until(clin, url, {"recommendation", "stop"}, timeout_s=60)
-    assert first[0].event == "state"
-    marker = first[0].id  # the state event names the last persisted event before it
+    first = collect_until(clin, url, {"recommendation", "stop"}, timeout_s=60,
+                          last_event_id=FROM_START)
+    assert first[0].event == "trial_started" and first[-1].data["step"] == 0
     replay = collect_until(clin, url, {"recommendation", "stop"}, timeout_s=60,
-                           last_event_id=marker)
+                           last_event_id=first[0].id)
     assert [(e.id, e.event) for e in replay] == [(e.id, e.event) for e in first[1:]]
+    # without Last-Event-ID: the state, naming the last persisted event, and holding its step
+    state = collect_until(clin, url, {"state"}, timeout_s=30)[-1]
+    assert state.id == first[-1].id
+    assert state.data["steps"][0]["recommendation"] == first[-1].data["recommendation"]
     clin.post(f"{API}/trials/{tid}/finish")
 
 
@@ -132,7 +156,7 @@ def test_measurement_events_carry_plot_data_and_progress(seeded_server: LiveServ
     tid = clin.post(f"{API}/trials", json={"subject_id": 1, "device": "virtual", "scenario": 3,
                                           "speedup": 20}).json()["id"]
     evs = collect_until(clin, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
-                        timeout_s=60, skip=set())
+                        timeout_s=60, skip=set(), last_event_id=FROM_START)
     plots = [e for e in evs if e.event == "measurement"]
     assert plots and all(e.id is None for e in plots)  # ephemeral: never replayed
     progress = [e.data["progress"] for e in plots if e.data["measuring"]]
@@ -152,7 +176,7 @@ def test_random_strategy_recommendation_is_stored(seeded_server: LiveServer) -> 
     tid = clin.post(f"{API}/trials", json={"subject_id": 1, "device": "virtual", "scenario": 4,
                                           "speedup": 200, "strategy": "random"}).json()["id"]
     evs = collect_until(clin, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
-                        timeout_s=60)
+                        timeout_s=60, last_event_id=FROM_START)
     rec = evs[-1].data["recommendation"]
     assert rec["strategy"] == "random"
     assert all(v is None for v in rec["predicted_rewards"].values())
@@ -181,7 +205,7 @@ def test_forward_strategy_trained_through_the_api_drives_a_trial(seeded_server: 
                                           "speedup": 200, "strategy": "forward",
                                           "model_id": model_id}).json()["id"]
     evs = collect_until(clin, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
-                        timeout_s=60)
+                        timeout_s=60, last_event_id=FROM_START)
     rec = evs[-1].data["recommendation"]
     assert rec["strategy"] == "forward"
     assert 0.0 <= rec["confidence"] <= 1.0 and isinstance(rec["unsure"], bool)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import httpx
 
 from tests.conftest import DEMO_PASSWORD, LiveServer
-from tests.sse_client import collect_until
+from tests.sse_client import FROM_START, collect_until
 
 API = "/api/v1"
 IPG = {"hip_rom": 41, "hip_offset": 4, "knee_rom": 59, "knee_offset": 3, "speed": 2.2,
@@ -31,9 +31,13 @@ def test_virtual_walk_streams_and_records(live_server: LiveServer) -> None:
     walk = ther.post(f"{API}/sessions/{sid}/virtual-device",
                      json={"condition_id": cond, "speedup": 100})
     assert walk.status_code == 202, walk.text
-    evs = collect_until(ther, f"{API}/sessions/{sid}/events", {"recording_stored"},
-                        timeout_s=90, skip=set())
-    plots = [e for e in evs if e.event == "measurement"]
+    url = f"{API}/sessions/{sid}/events"
+    evs = collect_until(ther, url, {"recording_stored"}, timeout_s=90, skip=set(),
+                        last_event_id=FROM_START)
+    # the walker walks on: if the walk was stored before this client connected, its plot
+    # samples come after
+    plots = [e for e in evs if e.event == "measurement"] or collect_until(
+        ther, url, {"measurement"}, timeout_s=30, skip=set(), last_event_id=evs[-1].id)
     assert plots and all(e.data["condition_id"] == cond for e in plots)
     assert max(plots[-1].data["knee_angle_left"]) > 20  # degrees of a walking knee
     stored = evs[-1].data

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import asyncio
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
 import pytest
 
 from tests.conftest import DEMO_PASSWORD, LiveServer
+from tests.fresh_loop import run_async
 
 API = "/api/v1"
 SETTINGS = {"hip_rom": 41, "hip_offset": 3, "knee_rom": 56, "knee_offset": 3, "speed": 2.0,
@@ -55,20 +55,13 @@ async def _burst(server: LiveServer, username: str, requests) -> tuple[list[http
         await client.aclose()
 
 
-def _run(make_coro):  # type: ignore[no-untyped-def]
-    """Run a coroutine to completion in a thread of its own: other tests in the same process
-    (Playwright's sync API) may leave an event loop set on the main thread."""
-    with ThreadPoolExecutor(1) as pool:
-        return pool.submit(lambda: asyncio.run(make_coro())).result()
-
-
 def test_more_concurrent_writes_than_threads_all_succeed(small_pool_server: LiveServer,
                                                         tmp_path: Path) -> None:
     def start(client: httpx.AsyncClient):  # type: ignore[no-untyped-def]
         return client.post(f"{API}/trials", json={"subject_id": 1, "device": "external",
                                                   "initial_settings": SETTINGS})
 
-    responses, took = _run(lambda: _burst(small_pool_server, "clinician", [start] * BURST))
+    responses, took = run_async(lambda: _burst(small_pool_server, "clinician", [start] * BURST))
     assert [r.status_code for r in responses] == [201] * BURST, [r.text for r in responses
                                                                  if r.status_code != 201][:2]
     assert len({r.json()["id"] for r in responses}) == BURST
@@ -85,7 +78,7 @@ def test_more_concurrent_writes_than_threads_all_succeed(small_pool_server: Live
             f"{API}/conditions/{cond}/ratings",
             json={"ratings": {"HS": 2, "MS": 3, "TO": 2, "MSW": 1}})
 
-    rated, took = _run(lambda: _burst(small_pool_server, "therapist",
+    rated, took = run_async(lambda: _burst(small_pool_server, "therapist",
                                       [rate(c) for c in conditions]))
     assert [r.status_code for r in rated] == [200] * BURST, [r.text for r in rated
                                                             if r.status_code != 200][:2]

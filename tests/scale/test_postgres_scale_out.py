@@ -23,7 +23,7 @@ from sqlalchemy import text
 
 from gaitloop.db import make_engine
 from tests.conftest import LiveServer, signed_in
-from tests.sse_client import collect_until
+from tests.sse_client import FROM_START, collect_until
 
 API = "/api/v1"
 
@@ -74,7 +74,8 @@ def test_job_progress_from_a_worker_reaches_a_client_of_another_app(cluster) -> 
     job = on_b.post(f"{API}/models", json={"levels": 2})
     assert job.status_code == 202, job.text
     jid = job.json()["id"]
-    evs = collect_until(on_a, f"{API}/jobs/{jid}/events", {"model_ready"}, timeout_s=120)
+    evs = collect_until(on_a, f"{API}/jobs/{jid}/events", {"model_ready"}, timeout_s=120,
+                        last_event_id=FROM_START)
     progress = [e.data["progress"] for e in evs if e.event == "job_progress"]
     assert progress == sorted(progress)  # never backwards
     assert evs[-1].event == "model_ready"
@@ -127,7 +128,7 @@ def test_trial_events_cross_app_processes(cluster) -> None:
     tid = on_b.post(f"{API}/trials", json={"subject_id": 1, "device": "virtual", "scenario": 2,
                                           "speedup": 200}).json()["id"]
     evs = collect_until(on_a, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
-                        timeout_s=60)
+                        timeout_s=60, last_event_id=FROM_START)
     assert evs[-1].data["step"] == 0
     # a response through A is seen by a client of B
     on_a.post(f"{API}/trials/{tid}/steps/0/response",

@@ -20,7 +20,7 @@ events go out in id order, each once: the stream keeps the id of the last one se
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
 from fastapi import Request
@@ -31,7 +31,7 @@ from starlette.concurrency import run_in_threadpool
 from gaitloop.db.engine import read_only
 from gaitloop.services import events as ev
 
-__all__ = ["event_stream_response", "parse_last_event_id"]
+__all__ = ["event_stream_response", "parse_last_event_id", "stream_events", "table_rows"]
 
 
 def parse_last_event_id(request: Request) -> int | None:
@@ -67,56 +67,87 @@ def event_stream_response(
         with read_only(factory) as session:
             return ev.last_event_id(session, stream), state(session)
 
-    def fetch(after: int) -> list[tuple[int, str, str]]:
-        with read_only(factory) as session:
-            return [(e.id, e.kind, ev.encode_payload(e.payload))
-                    for e in ev.events_after(session, stream, after)]
-
     async def generate() -> AsyncIterator[ServerSentEvent]:
         bus = ev.get_bus()
-        poll_s = bus.fallback_poll_s
         sub = bus.subscribe([stream])  # before reading, so nothing falls between read and wait
         try:
-            if last_seen is None:
-                after, payload = await run_in_threadpool(snapshot)
-                yield ServerSentEvent(data=ev.encode_payload(payload), event="state",
-                                      id=str(after))
-            else:
-                after = last_seen
-            last = after  # id of the last persisted event sent (or known to the client)
-            loop = asyncio.get_running_loop()
-            reread, read_at = True, 0.0  # first, replay what the client missed
-            while True:
-                if reread or sub.lagged or loop.time() - read_at >= poll_s:
-                    reread, sub.lagged, read_at = False, False, loop.time()
-                    while True:  # in pages: a long absence may have missed many
-                        rows = await run_in_threadpool(fetch, last)
-                        for eid, kind, data in rows:
-                            last = eid
-                            yield ServerSentEvent(data=data, event=kind, id=str(eid))
-                        if len(rows) < ev.REPLAY_PAGE:
-                            break
-                item = await sub.get(max(0.0, read_at + poll_s - loop.time()))
-                if item is None:
-                    if await request.is_disconnected():
-                        return
-                    continue
-                while item is not None:
-                    if isinstance(item, ev.Ephemeral):
-                        yield ServerSentEvent(data=item.encoded(), event=item.kind)
-                    elif isinstance(item, ev.Persisted):
-                        if item.id > last and item.prev <= last:  # the next one: send it
-                            last = item.id
-                            yield ServerSentEvent(data=item.data, event=item.kind,
-                                                  id=str(item.id))
-                        elif item.id > last:  # one before it is only in the table
-                            reread = True
-                    else:  # a bare wake-up: the event is only in the table
-                        reread = True
-                    if reread:
-                        break
-                    item = None if sub.queue.empty() else sub.queue.get_nowait()
+            async for item in stream_events(
+                sub, last_seen=last_seen,
+                snapshot=lambda: run_in_threadpool(snapshot),
+                fetch=lambda after: run_in_threadpool(table_rows, factory, stream, after),
+                poll_s=bus.fallback_poll_s, disconnected=request.is_disconnected,
+            ):
+                yield item
         finally:
             bus.unsubscribe(sub)
 
     return EventSourceResponse(generate(), ping=15, headers={"Cache-Control": "no-store"})
+
+
+def table_rows(factory: sessionmaker[Session], stream: str, after: int) -> list[tuple[int, str, str]]:
+    """One page of ``stream``'s persisted events after id ``after``: (id, kind, JSON data)."""
+    with read_only(factory) as session:
+        return [(e.id, e.kind, ev.encode_payload(e.payload))
+                for e in ev.events_after(session, stream, after)]
+
+
+async def stream_events(
+    sub: ev.Subscription,
+    *,
+    last_seen: int | None,
+    snapshot: Callable[[], Awaitable[tuple[int, dict[str, Any]]]],
+    fetch: Callable[[int], Awaitable[list[tuple[int, str, str]]]],
+    poll_s: float,
+    disconnected: Callable[[], Awaitable[bool]],
+) -> AsyncIterator[ServerSentEvent]:
+    """The events of one SSE connection, from ``sub`` (already subscribed) and the table.
+
+    ``snapshot()`` gives (last event id of the stream, state payload); ``fetch(after)`` the
+    persisted rows ``(id, kind, data)`` after an id, one page; ``poll_s`` the fallback re-read
+    interval in seconds; ``disconnected()`` whether the client has gone.
+
+    The queue is drained item by item, but never past a reason to re-read the table (a dropped
+    persisted event, a gap before the next one, the poll interval): a device that keeps the queue
+    full of plot samples must not hold back a persisted event that only the table still has.
+    """
+    if last_seen is None:
+        after, payload = await snapshot()
+        yield ServerSentEvent(data=ev.encode_payload(payload), event="state", id=str(after))
+    else:
+        after = last_seen
+    last = after  # id of the last persisted event sent (or known to the client)
+    loop = asyncio.get_running_loop()
+    reread, read_at = True, 0.0  # first, replay what the client missed
+
+    def table_due() -> bool:
+        return reread or sub.lagged or loop.time() - read_at >= poll_s
+
+    while True:
+        if table_due():
+            reread, sub.lagged, read_at = False, False, loop.time()
+            while True:  # in pages: a long absence may have missed many
+                rows = await fetch(last)
+                for eid, kind, data in rows:
+                    last = eid
+                    yield ServerSentEvent(data=data, event=kind, id=str(eid))
+                if len(rows) < ev.REPLAY_PAGE:
+                    break
+        item = await sub.get(max(0.0, read_at + poll_s - loop.time()))
+        if item is None:
+            if await disconnected():
+                return
+            continue
+        while item is not None:
+            if isinstance(item, ev.Ephemeral):
+                yield ServerSentEvent(data=item.encoded(), event=item.kind)
+            elif isinstance(item, ev.Persisted):
+                if item.id > last and item.prev <= last:  # the next one: send it
+                    last = item.id
+                    yield ServerSentEvent(data=item.data, event=item.kind, id=str(item.id))
+                elif item.id > last:  # one before it is only in the table
+                    reread = True
+            else:  # a bare wake-up: the event is only in the table
+                reread = True
+            if table_due():
+                break
+            item = None if sub.queue.empty() else sub.queue.get_nowait()

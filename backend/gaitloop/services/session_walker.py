@@ -21,13 +21,14 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core.features import extract_features
 from gaitloop.core.settings import as_array
-from gaitloop.core.signals import Recording, RecordingError, plot_payload
+from gaitloop.core.signals import Recording, RecordingError
 from gaitloop.db.base import utcnow
 from gaitloop.db.engine import read_only
 from gaitloop.db.models import Condition, StudySession, Subject
 from gaitloop.db.models import Recording as RecordingRow
 from gaitloop.services import audit, events
 from gaitloop.services.feature_store import features_to_json
+from gaitloop.services.plot_feed import PlotFeed
 from gaitloop.services.recording_store import encode_recording
 
 log = logging.getLogger("gaitloop.walker")
@@ -44,6 +45,7 @@ class WalkerConfig:
     transient_s: float = 15.0
     rated_s: float = 60.0
     plot_hz: float = 25.0
+    plot_min_interval_s: float = 0.1  # wall time between two live-plot events of one session
     idle_s: float = 900.0
 
 
@@ -58,6 +60,7 @@ class _Walk:
     recording_due: bool = True
     last_touch: float = field(default_factory=time.monotonic)
     stop: bool = False
+    plot: PlotFeed | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -133,7 +136,6 @@ class SessionWalkers:
             return target["settings"], False
 
     def _samples(self, w: _Walk, ch: dict[str, np.ndarray], fs: float) -> None:
-        payload = plot_payload(ch, fs, self.config.plot_hz)
         needed = (self.config.transient_s + self.config.rated_s) * fs
         recording = None
         with w.lock:
@@ -146,9 +148,13 @@ class SessionWalkers:
                                                for k in w.chunks[0]})
                     w.chunks, w.n, w.recording_due = [], 0, False
             progress = None if not w.recording_due and recording is None else min(1.0, w.n / needed)
-        payload.update(condition_id=condition_id, recording=progress is not None,
-                       progress=None if progress is None else round(progress, 3))
-        events.publish_ephemeral(session_stream(w.session_id), "measurement", payload)
+            if w.plot is None:
+                w.plot = PlotFeed(self.config.plot_hz, self.config.plot_min_interval_s)
+            payload = w.plot.push(ch, fs, condition_id=condition_id,
+                                  recording=progress is not None,
+                                  progress=None if progress is None else round(progress, 3))
+        if payload is not None:
+            events.publish_ephemeral(session_stream(w.session_id), "measurement", payload)
         if recording is not None:
             self._store(w.session_id, condition_id, recording)
 

@@ -30,12 +30,13 @@ from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from gaitloop.core.features import extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
-from gaitloop.core.signals import Recording, RecordingError, plot_payload
+from gaitloop.core.signals import Recording, RecordingError
 from gaitloop.db.base import UTCDateTime, utcnow
 from gaitloop.db.engine import mark_urgent, read_only
 from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialStep
 from gaitloop.services import events
 from gaitloop.services.feature_store import features_to_json
+from gaitloop.services.plot_feed import PlotFeed
 from gaitloop.services.recommenders import TrialContext, recommend, trial_context
 from gaitloop.services.recording_store import (
     PendingRecording,
@@ -57,6 +58,7 @@ class EngineConfig:
     transient_s: float = 15.0  # paper Appendix: ~15 s to steady state after a change
     measure_s: float = 30.0  # steady walking used for the features (≈ 15–20 strides)
     plot_hz: float = 25.0
+    plot_min_interval_s: float = 0.1  # wall time between two live-plot events of one trial
     min_cycles: int = 5
 
 
@@ -76,6 +78,7 @@ class _Runtime:
     last_poll: float = 0.0
     measured_at: float | None = None  # monotonic time the measurement completed (latency bench)
     store: Future[bool] | None = None  # the latest recording's store (RecordingWriter)
+    plot: PlotFeed | None = None  # live-plot samples, merged at high speed-ups
 
 
 COMPLETION_WORKERS = 2  # threads that turn completed measurements into recommendations
@@ -249,11 +252,17 @@ class TrialEngine:
     def _publish_plot(
         self, rt: _Runtime, ch: dict[str, np.ndarray], fs: float, progress: float | None
     ) -> None:
-        """Decimated joint angles for live plots, with how far the measurement has got."""
-        payload = plot_payload(ch, fs, self.config.plot_hz)
-        payload.update(step=rt.step_index, measuring=progress is not None,
-                       progress=None if progress is None else round(progress, 3))
-        events.publish_ephemeral(events.trial_stream(rt.trial_id), "measurement", payload)
+        """Decimated joint angles for live plots, with how far the measurement has got.
+
+        Called under ``rt.lock``. Consecutive chunks are merged into one event while less than
+        ``plot_min_interval_s`` of wall time has passed (only an accelerated device is that fast).
+        """
+        if rt.plot is None:
+            rt.plot = PlotFeed(self.config.plot_hz, self.config.plot_min_interval_s)
+        payload = rt.plot.push(ch, fs, step=rt.step_index, measuring=progress is not None,
+                               progress=None if progress is None else round(progress, 3))
+        if payload is not None:
+            events.publish_ephemeral(events.trial_stream(rt.trial_id), "measurement", payload)
 
     def _measurement_complete(self, rt: _Runtime, step_index: int, recording: Recording) -> None:
         """Features → recommendation → committed and pushed; then the recording is stored.
