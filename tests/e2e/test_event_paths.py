@@ -112,7 +112,9 @@ def test_export_still_commits_its_audit_entry(server: LiveServer) -> None:
 
 
 def _read_until(client: httpx.Client, url: str, n_persisted: int, last_event_id: str | None,
-                timeout_s: float = 20.0) -> list:
+                timeout_s: float = 20.0, connected: threading.Event | None = None) -> list:
+    """Persisted events (and the state) until ``n_persisted`` or the timeout; ``connected`` is
+    set once the first event (the state snapshot) has arrived."""
     headers = {"Accept": "text/event-stream"}
     if last_event_id is not None:
         headers["Last-Event-ID"] = last_event_id
@@ -125,6 +127,8 @@ def _read_until(client: httpx.Client, url: str, n_persisted: int, last_event_id:
                 pass
             else:
                 got.append(ev)
+                if connected is not None:
+                    connected.set()
             if sum(e.event != "state" for e in got) >= n_persisted or time.monotonic() > deadline:
                 break
     return got
@@ -134,13 +138,14 @@ def test_events_from_memory_and_from_the_table_arrive_once_in_order(server: Live
     clin, dev, tid = _external_trial(server)
     url = f"{API}/trials/{tid}/events"
     holder: dict[str, list] = {}
+    connected = threading.Event()
 
     def listen() -> None:
-        holder["events"] = _read_until(clin, url, 4, None)
+        holder["events"] = _read_until(clin, url, 4, None, connected=connected)
 
     t = threading.Thread(target=listen)
     t.start()
-    time.sleep(1.0)  # connected
+    assert connected.wait(30)  # the state snapshot arrived: what follows is live
     # published by the server: delivered from memory
     assert dev.post(f"{API}/devices/{tid}/settings", json={"settings": SETTINGS}
                     ).status_code == 200
