@@ -14,7 +14,9 @@ for a NOTIFY, a reconnected listener), when the client's queue overflowed, every
 ``bus.fallback_poll_s`` (2 s in-process: events written by a process with no bus to this one;
 15 s on PostgreSQL, whose NOTIFYs reach every listener), and when an event's ``prev`` (the stream's event
 before it) is newer than the last one sent — the client lacks one that only the table has. So
-events go out in id order, each once: the stream keeps the id of the last one sent.
+events go out in id order, each once: the stream keeps the id of the last one sent. A re-read
+that is due interrupts the draining of the queue, so a queue kept full by plot samples cannot
+hold back a persisted event that only the table has.
 """
 
 from __future__ import annotations
