@@ -84,12 +84,16 @@ async def _drain_until(
     return persisted, plots_before
 
 
+def _flooded(factory: sessionmaker[Session], trial_id: int, **how: object) -> tuple[list[str], int]:
+    """:func:`_drain_until` on trial ``trial_id``'s stream, on a loop of its own."""
+    stream = events.trial_stream(trial_id)
+    return run_async(lambda: _drain_until(factory, stream, **how))  # type: ignore[arg-type]
+
+
 def test_a_persisted_event_dropped_by_a_full_queue_goes_out_from_the_table(
     db_session_factory: sessionmaker[Session],
 ) -> None:
-    stream = events.trial_stream(9301)
-    persisted, plots = run_async(lambda: _drain_until(
-        db_session_factory, stream, poll_s=3600.0, commit_unsignalled=False))
+    persisted, plots = _flooded(db_session_factory, 9301, poll_s=3600.0, commit_unsignalled=False)
     assert persisted == ["recommendation"]  # the poll (an hour) cannot have brought it
     assert plots < 200  # promptly: within a queue or two of plot samples
 
@@ -97,7 +101,5 @@ def test_a_persisted_event_dropped_by_a_full_queue_goes_out_from_the_table(
 def test_an_unsignalled_event_goes_out_at_the_poll_despite_the_flood(
     db_session_factory: sessionmaker[Session],
 ) -> None:
-    stream = events.trial_stream(9302)
-    persisted, _ = run_async(lambda: _drain_until(
-        db_session_factory, stream, poll_s=0.05, commit_unsignalled=True))
+    persisted, _ = _flooded(db_session_factory, 9302, poll_s=0.05, commit_unsignalled=True)
     assert persisted == ["recommendation"]
