@@ -8,9 +8,11 @@ becomes a :class:`~gaitloop.core.trials.TrialRecord` is written in docs/research
 
 * only trials in state ``finished`` count (``include_running`` adds running ones; aborted
   trials never count);
-* a step enters the record only when it has a ratings sum (unrated steps — e.g. a last
-  measurement that nobody rated — are skipped, so an adaptation is always between two rated
-  measurements); a trial with no rated step is left out and counted in ``skipped``;
+* every step enters the record; an unrated one (e.g. a last measurement that nobody rated)
+  has ``ratings_sum`` None. An adaptation counts for improved / not degraded only when the
+  measurements before and after it are both rated; an unrated step still counts for APT, the
+  algorithm's stop and the answers (step indices are never renumbered). A trial with no rated
+  step is left out and counted in ``skipped``;
 * a step's ``setting``/``direction`` is its applied change (several keys changed at once:
   the first in Table I order);
 * people appear under pseudonymous codes ``P01, P02, …`` (:func:`person_codes`): users who
