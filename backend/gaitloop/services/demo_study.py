@@ -130,7 +130,7 @@ def seed_demo_study(
         from gaitloop.services.training import train_and_store
 
         # the forward strategy's ensemble resamples subjects: only with enough of them
-        params = {"forward": n_subjects >= 2}
+        params = {"strategy": "forward" if n_subjects >= 2 else "paper"}
         row = train_and_store(factory, params, lambda f, m="": report(0.85 + 0.15 * f, m),
                               activate=True)
         version = row.version

@@ -22,6 +22,7 @@ from gaitloop.core.control import (
 )
 from gaitloop.core.model import TrainedModel
 from gaitloop.core.phases import PHASES
+from gaitloop.core.protocol import READS_RATINGS
 from gaitloop.core.settings import as_array
 from gaitloop.db.models import (
     Condition,
@@ -36,12 +37,10 @@ from gaitloop.db.models import (
 from gaitloop.services.feature_store import mean_matrix
 from gaitloop.services.subjects import parse_bounds
 
-# strategies that read the trial's ratings and earlier visits (StepContext.ratings / history)
-HISTORY_STRATEGIES = frozenset({"forward"})
-
 __all__ = [
     "TrialContext",
     "load_model",
+    "phase_ratings",
     "recommend",
     "recommendation_dict",
     "recommender_for",
@@ -108,7 +107,7 @@ def recommendation_dict(rec: Recommendation, model_version: int | None) -> dict[
     return out
 
 
-def _phase_ratings(session: Session, condition_id: int) -> np.ndarray | None:
+def phase_ratings(session: Session, condition_id: int) -> np.ndarray | None:
     """(4,) ratings of a condition in PHASES order (median over raters), None unless every phase
     is rated."""
     by_phase: dict[str, list[int]] = {}
@@ -123,7 +122,9 @@ def trial_history(
     session: Session, trial: Trial, step: TrialStep
 ) -> tuple[np.ndarray | None, tuple[Visit, ...]]:
     """(ratings of the current step's condition or None, the trial's earlier visits) — settings,
-    ratings and stored mean features of every earlier step, oldest first."""
+    ratings (median over raters) and measured mean-of-legs features of every earlier step, oldest
+    first. The features are those the step's recommendation was computed from (kept on the
+    step, exactly as measured), so a strategy sees the same history in every process."""
     rows = session.scalars(select(TrialStep).where(TrialStep.trial_id == trial.id,
                                                    TrialStep.index < step.index)
                            .order_by(TrialStep.index))
@@ -132,11 +133,14 @@ def trial_history(
         if row.condition_id is None:
             continue
         cond = session.get(Condition, row.condition_id)
-        rec = session.scalars(select(Recording).where(Recording.condition_id == cond.id)
-                              .order_by(Recording.id.desc()).limit(1)).first()
-        features = mean_matrix(rec.features) if rec is not None and rec.features else None
-        visits.append(Visit(as_array(cond.settings), _phase_ratings(session, cond.id), features))
-    now = None if step.condition_id is None else _phase_ratings(session, step.condition_id)
+        features = (None if row.measured_features is None
+                    else np.asarray(row.measured_features, dtype=float))
+        if features is None:  # steps measured before the features were kept on the step
+            rec = session.scalars(select(Recording).where(Recording.condition_id == cond.id)
+                                  .order_by(Recording.id.desc()).limit(1)).first()
+            features = mean_matrix(rec.features) if rec is not None and rec.features else None
+        visits.append(Visit(as_array(cond.settings), phase_ratings(session, cond.id), features))
+    now = None if step.condition_id is None else phase_ratings(session, step.condition_id)
     return now, tuple(visits)
 
 
@@ -156,12 +160,19 @@ class TrialContext:
     step_index: int  # the trial's latest step
     condition_id: int | None
     awaiting: bool  # the trial runs and its latest step has no recommendation yet
+    measured_features: np.ndarray | None  # (4, 12) once the step's walk was measured
+
+    @property
+    def reads_ratings(self) -> bool:
+        """The trial's strategy reads the current walk's ratings (it waits for them)."""
+        return self.strategy in READS_RATINGS
 
 
 _CONTEXT = (
     select(Trial.model_id, Trial.strategy, Trial.current_settings, Trial.locked, Trial.state,
-           Subject.safety_bounds, Subject.height_cm, Subject.weight_kg, TrialStep.id, TrialStep.index, TrialStep.condition_id,
-           TrialStep.recommendation.is_(None))
+           Subject.safety_bounds, Subject.height_cm, Subject.weight_kg, TrialStep.id,
+           TrialStep.index, TrialStep.condition_id, TrialStep.recommendation.is_(None),
+           TrialStep.measured_features)
     .join(StudySession, StudySession.id == Trial.session_id)
     .join(Subject, Subject.id == StudySession.subject_id)
     .join(TrialStep, TrialStep.trial_id == Trial.id)
@@ -177,9 +188,10 @@ def trial_context(session: Session, trial_id: int) -> TrialContext | None:
     if row is None:
         return None
     (model_id, strategy, settings, locked, state, bounds, height, weight, step_id, index, cond_id,
-     empty) = row
+     empty, measured) = row
     return TrialContext(trial_id, model_id, strategy, dict(settings), tuple(locked or ()), bounds,
-                        height, weight, step_id, index, cond_id, state == "running" and bool(empty))
+                        height, weight, step_id, index, cond_id, state == "running" and bool(empty),
+                        None if measured is None else np.asarray(measured, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -211,15 +223,20 @@ def _model_info(session: Session, model_id: int) -> _ModelInfo:
     return info
 
 
-def recommend(session: Session, ctx: TrialContext, features: np.ndarray) -> dict[str, Any]:
+def recommend(session: Session, ctx: TrialContext, features: np.ndarray, *,
+              with_ratings: bool = True) -> dict[str, Any]:
     """The trial strategy's recommendation for raw mean-of-legs features (4, 12).
 
-    Reads nothing for the paper, mean-reversion and random strategies once the model version
-    is cached (``session`` is used on its first use, and for the forward strategy's history).
+    Strategies that read ratings (:data:`~gaitloop.core.protocol.READS_RATINGS`) get the current
+    walk's ratings (unless ``with_ratings`` is False: the clinician asked without them) and the
+    trial's earlier visits, as ``simulate trials`` gives them; the result's ``with_ratings``
+    says which (None for strategies that do not read them). Reads nothing for the other
+    strategies once the model version is cached.
     """
     model = _model_info(session, ctx.model_id)
-    ratings, history = (_history(session, ctx) if ctx.strategy in HISTORY_STRATEGIES
-                        else (None, ()))
+    ratings, history = _history(session, ctx) if ctx.reads_ratings else (None, ())
+    if not with_ratings:
+        ratings = None
     bounds = parse_bounds(ctx.safety_bounds) or None
     rec = recommender_for(model, ctx.strategy,  # type: ignore[arg-type]
                           seed=ctx.trial_id * 1000 + ctx.step_index).recommend(
@@ -235,7 +252,9 @@ def recommend(session: Session, ctx: TrialContext, features: np.ndarray) -> dict
             mass_kg=None if ctx.weight_kg is None else float(ctx.weight_kg),
         )
     )
-    return recommendation_dict(rec, model.version)
+    out = recommendation_dict(rec, model.version)
+    out["with_ratings"] = (ratings is not None) if ctx.reads_ratings else None
+    return out
 
 
 def _history(session: Session, ctx: TrialContext) -> tuple[np.ndarray | None, tuple[Visit, ...]]:

@@ -7,6 +7,7 @@ from typing import Any
 from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core.model import Hyperparameters, train_model
+from gaitloop.core.protocol import DEFAULT_STRATEGY
 from gaitloop.db.models import Job, ModelVersion
 from gaitloop.services import audit, events
 from gaitloop.services.datasets import load_training_data
@@ -40,7 +41,12 @@ def train_and_store(
         dataset, snapshot = load_training_data(session, params.get("sessions"))
     progress(0.08, f"fitting on {snapshot['n_samples']} samples of "
                    f"{len(snapshot['subjects'])} subjects")
-    with_forward = bool(params.get("forward")) or params.get("strategy") == "forward"
+    strategy = params.get("strategy") or DEFAULT_STRATEGY
+    with_forward = bool(params.get("forward")) or strategy == "forward"
+    if with_forward and len(snapshot["subjects"]) < 2:
+        raise ValueError("the forward strategy resamples subjects for its ensemble: it needs "
+                         "rated data of at least 2 subjects (train with strategy 'paper' "
+                         "until then)")
     share = 0.45 if with_forward else 0.87
     model = train_model(dataset, hyper, progress=lambda f, m="": progress(0.08 + share * f, m))
     if with_forward:
@@ -51,7 +57,7 @@ def train_and_store(
     metrics = getattr(model, "metrics", None)
     with factory.begin() as session:
         row = ModelVersion(
-            version=next_version(session), status="ready", strategy=params.get("strategy", "paper"),
+            version=next_version(session), status="ready", strategy=strategy,
             hyperparameters=_hyper_dict(hyper), training_snapshot=snapshot,
             parameters=model.to_dict(), metrics=metrics if isinstance(metrics, dict) else None,
             created_by_id=created_by_id,

@@ -1,11 +1,19 @@
 """The trial engine: device samples → steady-state measurement → recommendation → event.
 
 One :class:`TrialEngine` per app process holds a runtime per live trial: the samples since the
-current settings took effect. When the transient has passed (15 s, paper Appendix) and the
-measurement window is full, it builds a :class:`~gaitloop.core.signals.Recording`, computes its
-features, asks the trial's recommender, commits the recommendation on the step and publishes
-``recommendation`` (or ``stop``) — and only then stores the recording with its features on the
-step's condition (:class:`~gaitloop.services.recording_store.RecordingWriter`; docs/architecture.md
+current settings took effect. When the transient has passed and the rated window is full (15 s +
+60 s, paper Appendix; :mod:`gaitloop.core.protocol`), it builds a
+:class:`~gaitloop.core.signals.Recording`, computes its features and keeps them on the step.
+
+The strategy is then asked with the same information, in the same order, as ``simulate trials``
+gives it: a strategy that reads the current walk's ratings (``forward``) is asked once that walk
+is rated — at once when the ratings were saved during the walk, otherwise when they arrive
+(:meth:`TrialEngine.ratings_saved`, the ``measured`` event says it waits) or when the clinician
+asks for a recommendation without them (:meth:`TrialEngine.recommend_unrated`). Other strategies
+are asked when the measurement completes. The recommendation is committed on the step once (the
+first request wins; later ratings never change it, so an answer always belongs to the
+recommendation that was shown) and published as ``recommendation`` (or ``stop``) — and only
+then is the recording stored with its features on the step's condition (:class:`~gaitloop.services.recording_store.RecordingWriter`; docs/architecture.md
 says what a failed or interrupted store leaves). Between measurements it forwards decimated
 signals (~25 Hz) as ephemeral ``measurement`` events for live plots.
 
@@ -29,6 +37,7 @@ from sqlalchemy import bindparam, exists, func, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from gaitloop.core.features import extract_features
+from gaitloop.core.protocol import RATED_S, TRANSIENT_S
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import Recording, RecordingError
 from gaitloop.db.base import UTCDateTime, utcnow
@@ -37,7 +46,12 @@ from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialSte
 from gaitloop.services import events
 from gaitloop.services.feature_store import features_to_json
 from gaitloop.services.plot_feed import PlotFeed
-from gaitloop.services.recommenders import TrialContext, recommend, trial_context
+from gaitloop.services.recommenders import (
+    TrialContext,
+    phase_ratings,
+    recommend,
+    trial_context,
+)
 from gaitloop.services.recording_store import (
     PendingRecording,
     RecordingWriter,
@@ -55,8 +69,8 @@ __all__ = ["EngineConfig", "TrialEngine"]
 class EngineConfig:
     """Measurement timing in device seconds."""
 
-    transient_s: float = 15.0  # paper Appendix: ~15 s to steady state after a change
-    measure_s: float = 30.0  # steady walking used for the features (≈ 15–20 strides)
+    transient_s: float = TRANSIENT_S  # to steady walking after a change (paper Appendix)
+    measure_s: float = RATED_S  # the rated window the features are taken from, as simulated
     plot_hz: float = 25.0
     plot_min_interval_s: float = 0.1  # wall time between two live-plot events of one trial
     min_cycles: int = 5
@@ -143,6 +157,7 @@ class TrialEngine:
             body, settings, seed=seed if seed is not None else body_seed(f"trial-{trial_id}"),
             sink=lambda ch, fs: self.ingest(trial_id, ch, fs),
             poll=lambda: self._poll_commands(rt), speedup=speedup,
+            walk_s=self.config.transient_s + self.config.measure_s,
         )
         rt.device = device
         device.start()
@@ -289,18 +304,26 @@ class TrialEngine:
             return
         # The recommendation before the write transaction: on SQLite it holds the database's
         # one write lock, which all live trials share.
+        features = fs.mean_legs()
         with read_only(self.factory) as session:
             ctx = trial_context(session, rt.trial_id)
             if ctx is None or not ctx.awaiting or ctx.step_index != step_index:
                 return  # finished, or settings changed meanwhile: this measurement is nobody's
-            recommendation = recommend(session, ctx, fs.mean_legs())
-        kind = "stop" if recommendation["stop"] else "recommendation"
+            rated = ctx.condition_id is not None and phase_ratings(session, ctx.condition_id) is not None
+            recommendation = (recommend(session, ctx, features)
+                              if rated or not ctx.reads_ratings else None)
         with self.factory.begin() as session:
             mark_urgent(session)  # SQLite: ahead of the request writes waiting for the lock
-            if not _record_recommendation(session, ctx, recommendation):
+            if not _record_measurement(session, ctx, features, recommendation):
                 return  # the step moved on between the read and the write
-            events.publish_core(session, events.trial_stream(rt.trial_id), kind,
-                                {"step": step_index, "recommendation": recommendation})
+            if recommendation is not None:
+                _publish_recommendation(session, ctx, recommendation)
+            else:
+                events.publish(session, events.trial_stream(rt.trial_id), "measured",
+                               {"step": step_index, "awaiting": "ratings"})
+        if recommendation is None:
+            # ratings saved between the read above and the commit found no features yet
+            self.ratings_saved(rt.trial_id, step_index)
         if ctx.condition_id is None:
             log.error("trial %s step %s has no condition: its recording cannot be stored",
                       rt.trial_id, step_index)
@@ -309,15 +332,66 @@ class TrialEngine:
             rt.trial_id, step_index, ctx.condition_id, rt.source, recording,
             features_to_json(fs, self.config.transient_s)))
 
+    # --- recommendations that wait for the walk's ratings -----------------------------------
+    def ratings_saved(self, trial_id: int, step_index: int) -> None:
+        """The walk of ``step_index`` was rated: recommend now if it was measured and waits."""
+        self._completions.submit(self._recommend_logged, trial_id, step_index, True)
+
+    def recommend_unrated(self, trial_id: int, step_index: int) -> None:
+        """The clinician asked for a recommendation without the walk's ratings."""
+        self._completions.submit(self._recommend_logged, trial_id, step_index, False)
+
+    def _recommend_logged(self, trial_id: int, step_index: int, with_ratings: bool) -> None:
+        try:
+            self._recommend_measured(trial_id, step_index, with_ratings)
+        except Exception:  # reported; the step keeps waiting and can be asked again
+            log.exception("trial %s step %s: recommendation failed", trial_id, step_index)
+
+    def _recommend_measured(self, trial_id: int, step_index: int, with_ratings: bool) -> bool:
+        """Recommend for a measured step that still waits; False when there is nothing to do
+        (not measured yet, already recommended, not rated yet, or no longer current)."""
+        with read_only(self.factory) as session:
+            ctx = trial_context(session, trial_id)
+            if (ctx is None or not ctx.awaiting or ctx.step_index != step_index
+                    or ctx.measured_features is None):
+                return False
+            if with_ratings and ctx.reads_ratings and (
+                    ctx.condition_id is None or phase_ratings(session, ctx.condition_id) is None):
+                return False
+            recommendation = recommend(session, ctx, ctx.measured_features,
+                                       with_ratings=with_ratings)
+        with self.factory.begin() as session:
+            mark_urgent(session)
+            if not _record_recommendation(session, ctx, recommendation):
+                return False  # another request recommended first
+            _publish_recommendation(session, ctx, recommendation)
+        return True
+
+
+def _publish_recommendation(session: Session, ctx: TrialContext, rec: dict[str, Any]) -> None:
+    kind = "stop" if rec["stop"] else "recommendation"
+    events.publish_core(session, events.trial_stream(ctx.trial_id), kind,
+                        {"step": ctx.step_index, "recommendation": rec})
+
 
 _later_step = aliased(TrialStep)
+_STILL_AWAITING = (  # the step has no recommendation, the trial runs, the step is its latest
+    TrialStep.id == bindparam("b_step"), TrialStep.recommendation.is_(None),
+    exists().where(Trial.id == bindparam("b_trial"), Trial.state == "running"),
+    ~exists().where(_later_step.trial_id == bindparam("b_trial"),
+                    _later_step.index > bindparam("b_index")),
+)
 _RECOMMEND = (
-    update(TrialStep)
-    .where(TrialStep.id == bindparam("b_step"), TrialStep.recommendation.is_(None),
-           exists().where(Trial.id == bindparam("b_trial"), Trial.state == "running"),
-           ~exists().where(_later_step.trial_id == bindparam("b_trial"),
-                           _later_step.index > bindparam("b_index")))
+    update(TrialStep).where(*_STILL_AWAITING)
     .values(recommendation=bindparam("rec"), algorithm_stop=bindparam("stop"))
+)
+_MEASURE = (  # the measurement alone: the strategy waits for the walk's ratings
+    update(TrialStep).where(*_STILL_AWAITING).values(measured_features=bindparam("features"))
+)
+_MEASURE_RECOMMEND = (  # two statements: JSON would store a None recommendation as 'null'
+    update(TrialStep).where(*_STILL_AWAITING)
+    .values(measured_features=bindparam("features"), recommendation=bindparam("rec"),
+            algorithm_stop=bindparam("stop"))
 )
 _MEASURED = (
     update(Condition)
@@ -329,12 +403,25 @@ _MEASURED = (
 
 def _record_recommendation(session: Session, ctx: TrialContext, rec: dict[str, Any]) -> bool:
     """Store ``rec`` on the context's step if that step still awaits it (the trial runs, the
-    step is its latest and has no recommendation); the condition's steady/end times with it.
-    Returns False (nothing written) otherwise."""
+    step is its latest and has no recommendation). Returns False (nothing written) otherwise."""
+    res = session.connection().execute(_RECOMMEND, {
+        "b_step": ctx.step_id, "b_trial": ctx.trial_id, "b_index": ctx.step_index, "rec": rec,
+        "stop": bool(rec["stop"])})
+    return res.rowcount == 1
+
+
+def _record_measurement(session: Session, ctx: TrialContext, features: np.ndarray,
+                        rec: dict[str, Any] | None) -> bool:
+    """Keep the measured features (4, 12) on the context's step, with ``rec`` when the strategy
+    was asked already, if the step still awaits them; the condition's steady/end times with
+    them. Returns False (nothing written) otherwise."""
     conn = session.connection()
-    res = conn.execute(_RECOMMEND, {"b_step": ctx.step_id, "b_trial": ctx.trial_id,
-                                    "b_index": ctx.step_index, "rec": rec,
-                                    "stop": bool(rec["stop"])})
+    params = {"b_step": ctx.step_id, "b_trial": ctx.trial_id, "b_index": ctx.step_index,
+              "features": np.asarray(features, dtype=float).tolist()}
+    if rec is None:
+        res = conn.execute(_MEASURE, params)
+    else:
+        res = conn.execute(_MEASURE_RECOMMEND, {**params, "rec": rec, "stop": bool(rec["stop"])})
     if res.rowcount != 1:
         return False
     if ctx.condition_id is not None:

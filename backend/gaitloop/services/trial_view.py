@@ -22,6 +22,7 @@ def _step_state(s: TrialStep, usernames: dict[int, str]) -> dict[str, Any]:
         "condition_id": s.condition_id,
         "model_id": s.model_id,
         "strategy": s.strategy,
+        "measured": s.measured_features is not None,
         "recommendation": s.recommendation,
         "algorithm_stop": s.algorithm_stop,
         "response": s.response,
@@ -47,9 +48,14 @@ def trial_state(session: Session, trial_id: int) -> dict[str, Any]:
         if ids else {}
     model = session.get(ModelVersion, trial.model_id) if trial.model_id else None
     current = steps[-1] if steps else None
-    phase = "finished" if trial.state != "running" else (
-        "measuring" if current is None or current.recommendation is None else "awaiting_response"
-    )
+    if trial.state != "running":
+        phase = "finished"
+    elif current is None or current.measured_features is None and current.recommendation is None:
+        phase = "measuring"
+    elif current.recommendation is None:
+        phase = "awaiting_ratings"
+    else:
+        phase = "awaiting_response"
     return {
         "id": trial.id,
         "state": trial.state,

@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 
 from gaitloop.core import settings as core_settings
 from gaitloop.core.phases import PHASES
+from gaitloop.core.protocol import DEFAULT_STRATEGY, LIVE_STRATEGIES, READS_RATINGS
 from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS, SettingsError
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import (
@@ -39,12 +40,13 @@ __all__ = [
     "finish_trial",
     "mark_physiological",
     "rate_step",
+    "request_unrated_recommendation",
     "respond",
     "start_trial",
     "step_by_index",
 ]
 
-STRATEGIES = ("paper", "forward", "mean_reversion", "random")
+STRATEGIES = LIVE_STRATEGIES
 ANSWERS = ("agree", "disagree", "unsure")
 
 
@@ -109,13 +111,14 @@ def start_trial(
                 409, "no_active_model",
                 "no active model: a researcher must train and activate one first",
             )
-    strategy = req.strategy or model.strategy or "paper"
+    strategy = req.strategy or model.strategy or DEFAULT_STRATEGY
     if strategy not in STRATEGIES:
         raise TrialError(422, "invalid", f"strategy must be one of {', '.join(STRATEGIES)}",
                          "strategy")
     if strategy == "forward" and not (model.parameters or {}).get("forward"):
-        raise TrialError(422, "invalid", "this model version has no forward model (issue 9)",
-                         "strategy")
+        raise TrialError(422, "invalid",
+                         f"model version {model.version} has no forward model: choose the paper "
+                         "strategy, or train a version with the forward strategy", "strategy")
     adapted = _validated(subject, initial_settings)
     visit = StudySession(
         subject_id=subject.id, kind="closed_loop", operator_id=getattr(actor, "user_id", None),
@@ -306,6 +309,31 @@ def rate_step(
                  {"ratings": ratings, "sum": step.ratings_sum})
     events.publish(session, events.trial_stream(trial.id), "ratings_logged",
                    {"step": index, "ratings": ratings, "sum": step.ratings_sum})
+    return step
+
+
+def request_unrated_recommendation(
+    session: Session, actor: Any, trial_id: int, index: int
+) -> TrialStep:
+    """The clinician asks for the recommendation of a measured step without its ratings.
+
+    For strategies that read the walk's ratings the recommendation waits for them; when nobody
+    rates, the clinician may ask without (audited; the recommendation then says
+    ``with_ratings: false``). The caller hands the step to the trial engine after the commit.
+    """
+    trial = _trial(session, trial_id)
+    step = step_by_index(session, trial.id, index)
+    if current_step(session, trial.id).index != index:
+        raise TrialError(409, "not_current", f"step {index} is not the current step")
+    if step.recommendation is not None:
+        raise TrialError(409, "already_recommended", f"step {index} has its recommendation")
+    if step.measured_features is None:
+        raise TrialError(409, "not_measured", f"step {index} is still being measured")
+    if trial.strategy not in READS_RATINGS:
+        raise TrialError(409, "not_waiting",
+                         f"the {trial.strategy} strategy does not wait for ratings")
+    audit.record(session, actor, "trial.recommend_unrated", "trial_step", step.id, None,
+                 {"step": index})
     return step
 
 

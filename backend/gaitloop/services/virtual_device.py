@@ -4,6 +4,14 @@ through the same ingest path a robot adapter uses (:meth:`TrialEngine.ingest`).
 The virtual body of a database subject is derived from its pseudonymous code (a stable seed) with
 the subject's recorded height, weight, age and sex; its hidden gait preferences are drawn by the
 simulator and never stored in clinical tables.
+
+Every setting is walked as ``simulate trials`` walks it (:func:`gaitloop.sim.trials.run_trial`):
+the walk starts with a change to the initial settings, the measured walk is the first
+``walk_s`` seconds after a change (transient + rated window), and the next change takes effect
+at the device time the simulator applies it, right after that walk. While the clinician decides,
+the device goes on streaming the same steady walk (for the live plot and the 3D view) without
+moving the plant's clock, so a virtual trial replays a simulated one exactly (same seeds, same
+recordings, same recommendations), however long the answers take in wall time.
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from gaitloop.core.protocol import WALK_S
 from gaitloop.sim.plant import PlantConfig, VirtualLokomat
 from gaitloop.sim.subjects import Subject as SimSubject
 from gaitloop.sim.subjects import sample_subject
@@ -67,6 +76,8 @@ class VirtualDevice:
         poll: called after each chunk; returns (new settings or None, stop?).
         speedup: 1 = real time.
         chunk_s: device seconds per chunk.
+        walk_s: device seconds of the measured walk after each change (the trial engine's
+            transient + measurement window).
     """
 
     def __init__(
@@ -79,12 +90,17 @@ class VirtualDevice:
         poll: CommandPoll,
         speedup: float = 1.0,
         chunk_s: float = 0.5,
+        walk_s: float = WALK_S,
         config: PlantConfig | None = None,
     ) -> None:
         self.plant = VirtualLokomat(body, settings, seed=seed, config=config)
+        self.plant.set_settings(settings)  # as the simulator: every walk starts with a change
         self.sink, self.poll = sink, poll
         self.speedup = float(speedup)
         self.chunk_n = max(1, int(round(chunk_s * self.plant.config.sample_rate)))
+        self.walk_n = int(round(walk_s * self.plant.config.sample_rate))
+        self._walked = 0  # samples of the measured walk since the last change
+        self._ahead = 0  # samples streamed past the measured walk (the plant's clock stays)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="gaitloop-virtual-device",
                                         daemon=True)
@@ -108,14 +124,15 @@ class VirtualDevice:
         produced = 0
         try:
             while not self._stop.is_set():
-                block = self.plant.advance(self.chunk_n)
-                produced += block.n
-                self.sink(block.channels, fs)
+                channels = self._next_chunk()
+                produced += self.chunk_n
+                self.sink(channels, fs)
                 new_settings, stop = self.poll()
                 if stop:
                     return
                 if new_settings is not None:
-                    self.plant.set_settings(new_settings)
+                    self.plant.set_settings(new_settings)  # at the end of the measured walk
+                    self._walked = self._ahead = 0
                 due = t0 + produced / fs / self.speedup
                 delay = due - time.monotonic()
                 if delay > 0:
@@ -123,3 +140,19 @@ class VirtualDevice:
         except BaseException as exc:  # reported by the engine, never silently lost
             self.error = exc
             log.exception("virtual device stopped by an error")
+
+    def _next_chunk(self) -> dict[str, np.ndarray]:
+        """The next ``chunk_n`` samples: the measured walk first (the plant's clock advances),
+        then the steady walk that follows it, read ahead without moving the clock."""
+        n = min(self.chunk_n, self.walk_n - self._walked)
+        if n == self.chunk_n:
+            self._walked += n
+            return self.plant.advance(n).channels
+        parts = []
+        if n > 0:  # a chunk that straddles the end of the measured walk
+            parts.append(self.plant.advance(n).channels)
+            self._walked += n
+        rest = self.chunk_n - max(n, 0)
+        parts.append(self.plant.samples(self.plant.clock + self._ahead, rest))
+        self._ahead += rest
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

@@ -128,13 +128,34 @@ def apply(trial_id: int, index: int, body: ApplyIn | None = None,
 
 @router.post("/{trial_id}/steps/{index}/ratings",
              summary="Rate the four phases of the gait at this step (1–3 each)")
-def rate(trial_id: int, index: int, body: StepRatingsIn, db: Session = Depends(get_db, scope="function"),
+def rate(trial_id: int, index: int, body: StepRatingsIn, request: Request,
+         db: Session = Depends(get_db, scope="function"),
          who: Principal = Depends(_rate)) -> dict[str, Any]:
+    """A strategy that reads the walk's ratings is asked once they are saved (the walk must
+    also be measured; whichever comes second triggers the recommendation)."""
     try:
         step = svc.rate_step(db, who, trial_id, index, body.model_dump())
     except svc.TrialError as exc:
         raise _err(exc) from None
+    engine = request.app.state.trial_engine
+    on_commit(db, lambda: engine.ratings_saved(trial_id, index))
     return {"step": step.index, "ratings_sum": step.ratings_sum}
+
+
+@router.post("/{trial_id}/steps/{index}/recommend", status_code=202,
+             summary="Recommend for a measured step without waiting for its ratings")
+def recommend_unrated(trial_id: int, index: int, request: Request,
+                      db: Session = Depends(get_db, scope="function"),
+                      who: Principal = Depends(_run)) -> dict[str, Any]:
+    """The recommendation arrives as the ``recommendation`` (or ``stop``) event, marked
+    ``with_ratings: false``; ratings saved meanwhile win (the first recommendation stands)."""
+    try:
+        svc.request_unrated_recommendation(db, who, trial_id, index)
+    except svc.TrialError as exc:
+        raise _err(exc) from None
+    engine = request.app.state.trial_engine
+    on_commit(db, lambda: engine.recommend_unrated(trial_id, index))
+    return {"step": index, "requested": True}
 
 
 @router.post("/{trial_id}/physiological", summary="The therapist judges the gait physiological")

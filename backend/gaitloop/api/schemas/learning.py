@@ -20,9 +20,11 @@ class TrainIn(BaseModel):
     l1_steady: float | None = Field(None, ge=0, description="λ3 on ‖M‖₁")
     alpha: float | None = Field(None, gt=0, description="gain α of eq. (6)")
     beta: float | None = Field(None, ge=0, description="stopping threshold β")
-    strategy: Literal["paper", "mean_reversion", "random", "forward"] = "paper"
-    forward: bool = Field(False, description="also fit the forward strategy's model and ensemble "
-                          "(implied by strategy=forward; needs ≥ 3 subjects)")
+    strategy: Literal["forward", "paper", "mean_reversion", "random"] = Field(
+        "forward", description="the version's default strategy for new trials; forward (the "
+        "default) also fits the forward model and its ensemble (needs ≥ 2 subjects)")
+    forward: bool = Field(False, description="also fit the forward model and its ensemble for "
+                          "a version whose default strategy is another one")
     sessions: list[int] | None = Field(None, description="data-collection sessions; all if omitted")
 
 

@@ -69,6 +69,9 @@ class TrialStep(Base):
     )
     model_id: Mapped[int | None] = mapped_column(ForeignKey("models.id", ondelete="RESTRICT"))
     strategy: Mapped[str] = mapped_column(String(32), default="paper")
+    measured_features: Mapped[list[list[float]] | None] = mapped_column(
+        JSONType, doc="(4, 12) raw mean-of-legs features of the step's measured walk, PHASES order"
+    )
     recommendation: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
     algorithm_stop: Mapped[bool] = mapped_column(Boolean, default=False)
     response: Mapped[str | None] = mapped_column(String(8))
