@@ -16,7 +16,7 @@ study.json         format version, provenance (e.g. seed), units of every column
 recordings/        optional, <condition with "/" → "_">.csv with the raw channels and time
 =================  ==========================================================================
 
-Setting columns use the DESIGN §2 keys and units (hip_rom deg, hip_offset deg, knee_rom deg,
+Setting columns use the keys and units of :mod:`gaitloop.core.settings` (hip_rom deg, hip_offset deg, knee_rom deg,
 knee_offset deg, speed km/h, orthosis_speed –, bws kg, guidance_force %, pelvic cm).
 """
 

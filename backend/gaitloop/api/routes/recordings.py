@@ -72,8 +72,9 @@ def upload(
     raw: bytes = Depends(upload_body),
     db: Session = Depends(get_db, scope="function"),
 ) -> RecordingOut:
-    """Validated (DESIGN §3), features computed (Table II), stored compressed with a checksum.
-    A bad file gets 422 naming the row/column and the rule; nothing is stored."""
+    """Validated (the rules of docs/data-formats.md), features computed (Table II), stored
+    compressed with a checksum. A bad file gets 422 naming the row/column and the rule; nothing is
+    stored."""
     condition = get_condition_or_404(db, condition_id)
     fmt = _format(request, format)
     try:
