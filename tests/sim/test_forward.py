@@ -1,4 +1,4 @@
-"""The forward-sensitivity strategy (issue 9): forward fit, constraints, confidence, storage."""
+"""The forward-sensitivity strategy: forward fit, constraints, confidence, storage."""
 
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ def test_trials_with_forward_carry_paper_and_confidence(trained) -> None:
 
     _, ds, model = trained
     out = run_study_trials(ds, 1, seed=4, scenarios=[1], cap=3, recommender="forward",
-                           model=model, tune=False)
+                           model=model)
     assert out["recommender"] == "forward"
     assert set(out["baselines"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     assert out["confidence"]["n"] >= 0 and "high" in out["confidence"] or out["confidence"]["n"] == 0

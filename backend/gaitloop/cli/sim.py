@@ -1,4 +1,4 @@
-"""``gaitloop simulate study | trials`` and ``gaitloop evaluate`` (issue 4).
+"""``gaitloop simulate study | trials | compare`` and ``gaitloop evaluate``.
 
 Register with :func:`register` (adds the ``simulate`` group and the top-level ``evaluate``).
 Heavy imports happen inside the commands so that ``--help`` stays instant.
@@ -103,8 +103,6 @@ def simulate_trials_cmd(
                                     help="Strategy under test: paper or forward (the others run "
                                          "as baselines in the same call)."),
     members: int = typer.Option(8, "--members", min=0, help="Ensemble members (forward)."),
-    tune: bool = typer.Option(True, "--tune/--no-tune",
-                              help="Tune the forward strategy on the training subjects' trials."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Train on DATA, then run closed-loop trials (paper §VI) for the chosen strategy and every
@@ -113,11 +111,10 @@ def simulate_trials_cmd(
 
     dataset = _load_dataset(data)
     nums = _parse_scenarios(scenarios)
-    train_subjects = _training_subjects(data) if recommender == "forward" and tune else None
     with _bar(subjects, "subjects", not as_json) as bar:
         result = run_study_trials(dataset, subjects, seed, nums, cap=cap,
                                   progress=lambda i, n: bar.update(1), recommender=recommender,
-                                  train_subjects=train_subjects, members=members, tune=tune)
+                                  members=members)
     typer.echo(json.dumps(result, indent=None if as_json else 2))
 
 

@@ -6,7 +6,7 @@ Paper law, on scaled features x_j (4 phases × 12) and normalised settings s̃::
     Δs̃ = M (α g + x) + c − s̃                                     (7,)
 
 Δs̃ is already range-normalised (s̃ = (s − lo)/(hi − lo)), so the paper's selection
-k* = argmax_k |Δs^k / (s̄^k − s̲^k)| is argmax_k |Δs̃_k|. Selection rule (DESIGN §3), implemented
+k* = argmax_k |Δs^k / (s̄^k − s̲^k)| is argmax_k |Δs̃_k|. Selection rule, implemented
 by :func:`choose_step` and shared by every strategy:
 
 1. candidates are the settings not locked by the clinician whose one-grid-step move in the
@@ -240,8 +240,8 @@ def control_delta(
         raise ValueError("x_phases contains NaN or inf")
     if not (np.isfinite(alpha) and alpha > 0):
         raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
-    g = np.stack([rm.W @ x[j] + rm.w for j, rm in enumerate(rewards)])
-    r = np.array([0.5 * x[j] @ rm.W @ x[j] + rm.w @ x[j] + rm.b for j, rm in enumerate(rewards)])
+    g = np.stack([rm.gradient(x[j]) for j, rm in enumerate(rewards)])
+    r = np.array([rm.value(x[j]) for j, rm in enumerate(rewards)])
     target = steady_state.M @ (alpha * g + x).reshape(-1) + steady_state.intercept
     return target - normalise(settings), r
 

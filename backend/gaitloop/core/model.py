@@ -10,74 +10,31 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .control import Bounds, Recommendation, recommend
 from .dataset import Dataset
+from .fitting import Progress, fit_rewards, fitter_for, unique_conditions
+from .forward import ForwardBundle
+from .hyperparameters import Hyperparameters
 from .phases import PHASES
 from .reward import RewardFitter, RewardModel
 from .scaling import Scaler
 from .settings import normalise
 from .steady_state import SteadyStateModel, fit_steady_state
 
-__all__ = ["FORMAT_VERSION", "Hyperparameters", "Progress", "TrainedModel", "train_model"]
+__all__ = ["FORMAT_VERSION", "Hyperparameters", "Progress", "TrainedModel", "fit_parts", "fit_rewards",
+           "fit_steady", "fitter_for", "train_model", "unique_conditions"]
 
-Progress = Callable[[float, str], None]
 FORMAT_VERSION = 1
 
-
-@dataclass(frozen=True)
-class Hyperparameters:
-    """Hyperparameters of the method.
-
-    The defaults were re-checked on the simulated 16-subject study with subject-held-out folds
-    (``bench/tune_heldout.py``) and closed-loop trials on unseen virtual subjects
-    (docs/method.md §7): S = 3, because with S = 2 the HS and TO reward models collapse to
-    constants on held-out subjects and the closed loop reaches the target less often (31 % vs
-    51 % of 100 trials); λ1 = λ2 = 1, λ3 = 10, α = 1, β = 0.03 kept (no candidate was better
-    beyond noise; larger λ3 only scores higher by turning the law into mean reversion).
-
-    Attributes:
-        levels: S, 3 (ratings 1..3) or 2 (binary, as the paper's closed loop).
-        l1_quadratic: λ1 of eq. (5) (elementwise L1 on W).
-        l1_linear: λ2 of eq. (5) (L1 on w).
-        l1_steady: λ3 of eq. (7) (L1 on M).
-        alpha: gain α of eq. (6) (scaled-feature units per reward unit).
-        beta: stopping threshold β on max |Δs̃| (fraction of a setting's range).
-        eps: W ⪯ −εI margin.
-    """
-
-    levels: int = 3
-    l1_quadratic: float = 1.0
-    l1_linear: float = 1.0
-    l1_steady: float = 10.0
-    alpha: float = 1.0
-    beta: float = 0.03
-    eps: float = 1e-6
-
-    def __post_init__(self) -> None:
-        if self.levels not in (2, 3):
-            raise ValueError(f"levels must be 2 or 3, got {self.levels!r}")
-        for name in ("l1_quadratic", "l1_linear", "l1_steady", "beta"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number ≥ 0, got {v!r}")
-        for name in ("alpha", "eps"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> Hyperparameters:
-        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+_FITTERS: list[dict[int, RewardFitter]] = [{} for _ in range(2)]  # one cache per thread slot
+_FITTER_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -92,9 +49,9 @@ class TrainedModel:
         meta: training metadata (n_samples, n_conditions, subjects, raters, trained_at,
             seconds, version when assigned by a service).
         metrics: training-set diagnostics (per-phase training objective and accuracy).
-        forward: optional :class:`gaitloop.core.forward.ForwardBundle` (forward model, tuned
-            configuration, bootstrap ensemble) for the ``forward`` strategy; models stored
-            without it load with ``None``.
+        forward: the ``forward`` strategy's :class:`~gaitloop.core.forward.ForwardBundle`
+            (forward model, configuration, IPG estimator and likelihood, bootstrap ensemble), or
+            None for a model trained without it.
     """
 
     scaler: Scaler
@@ -103,7 +60,7 @@ class TrainedModel:
     hyper: Hyperparameters
     meta: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
-    forward: Any = None
+    forward: ForwardBundle | None = None
 
     @property
     def version(self) -> str | None:
@@ -153,7 +110,7 @@ class TrainedModel:
             "meta": dict(self.meta),
             "metrics": dict(self.metrics),
         }
-        if self.forward is not None:  # optional key: older readers ignore it
+        if self.forward is not None:
             out["forward"] = self.forward.to_dict()
         return out
 
@@ -164,11 +121,7 @@ class TrainedModel:
         rewards = tuple(RewardModel.from_dict(r) for r in d["rewards"])
         if len(rewards) != len(PHASES):
             raise ValueError(f"a model needs {len(PHASES)} reward models, got {len(rewards)}")
-        forward = None
-        if d.get("forward") is not None:
-            from .forward import ForwardBundle
-
-            forward = ForwardBundle.from_dict(d["forward"])
+        forward = None if d.get("forward") is None else ForwardBundle.from_dict(d["forward"])
         return cls(
             scaler=Scaler.from_dict(d["scaler"]),
             rewards=rewards,
@@ -178,46 +131,6 @@ class TrainedModel:
             metrics=dict(d.get("metrics", {})),
             forward=forward,
         )
-
-
-def unique_conditions(dataset: Dataset) -> np.ndarray:
-    """Indices of the first row of each condition (steady-state data: one row per recording)."""
-    _, first = np.unique(dataset.condition_keys(), return_index=True)
-    return np.sort(first)
-
-
-_FITTERS: list[dict[int, RewardFitter]] = [{} for _ in range(2)]  # one cache per thread slot
-_FITTER_LOCK = threading.Lock()
-
-
-def fitter_for(
-    cache: dict[int, RewardFitter], levels: int, n_features: int, n_rows: int, eps: float
-) -> RewardFitter:
-    """A compiled reward problem for S = ``levels`` with room for ``n_rows`` (cached by S)."""
-    f = cache.get(levels)
-    if f is None or f.capacity < n_rows or f.eps != eps or f.n_features != n_features:
-        f = cache[levels] = RewardFitter(n_features, levels, n_rows, eps=eps)
-    return f
-
-
-def fit_rewards(
-    X: np.ndarray,
-    ratings: np.ndarray,
-    hyper: Hyperparameters,
-    fitter: RewardFitter,
-    progress: Progress | None = None,
-) -> tuple[RewardModel, ...]:
-    """The 4 reward models (PHASES order) for scaled X (N, 4, 12) and raw ratings (N, 4)."""
-    out = []
-    for j, phase in enumerate(PHASES):
-        if progress:
-            progress(j / 5, f"fitting the {phase.value} reward model")
-        out.append(
-            fitter.fit(
-                X[:, j], ratings[:, j], l1_quadratic=hyper.l1_quadratic, l1_linear=hyper.l1_linear
-            )
-        )
-    return tuple(out)
 
 
 def fit_steady(dataset: Dataset, X: np.ndarray, hyper: Hyperparameters) -> SteadyStateModel:

@@ -16,7 +16,7 @@ as for the paper's method (the first feasible option is taken, the others are fa
   the setting with the largest gap moves by the whole rounded gap (at most ``max_steps`` grid
   steps), and it stops when the therapist rated all four phases 3, as ``forward`` does. It is the
   reference for what a strategy with multi-step moves could show on the ratings if its estimate of
-  the subject's IPG were exact (docs/recommender-round-8.md).
+  the subject's IPG were exact.
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from gaitloop.core.control import feasible_step, step_recommendation
+from gaitloop.core.forward import ForwardConfig
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS
 
 from .protocols import HEURISTIC_RULES
@@ -51,8 +53,6 @@ def can_move(
 
 
 def _step(ctx, strategy: str, options: Sequence[tuple[str, int]]):
-    from gaitloop.core.control import step_recommendation
-
     key, direction = options[0] if options else (None, 0)
     return step_recommendation(ctx, key, direction, fallbacks=list(options[1:]), strategy=strategy)
 
@@ -99,8 +99,6 @@ class JumpOracleRecommender:
 
     def __init__(self, target: np.ndarray, max_steps: Sequence[int] | None = None, *,
                  stop_when_rated: bool = True) -> None:
-        from gaitloop.core.forward_model import ForwardConfig
-
         self.target = np.asarray(target, dtype=float)
         max_steps = ForwardConfig().max_steps if max_steps is None else max_steps
         if len(max_steps) != len(SETTINGS) or min(max_steps) < 1:
@@ -109,8 +107,6 @@ class JumpOracleRecommender:
         self.stop_when_rated = bool(stop_when_rated)
 
     def recommend(self, ctx):
-        from gaitloop.core.control import feasible_step, step_recommendation
-
         current = np.asarray(ctx.settings, dtype=float)
         if (self.stop_when_rated and ctx.ratings is not None
                 and np.all(np.asarray(ctx.ratings) >= 3)):

@@ -7,6 +7,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from gaitloop.core.forward import ForwardRecommender, train_forward
+from gaitloop.core.model import Hyperparameters, train_model
+from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender, RandomRecommender
+
 from .baselines import HeuristicRecommender, JumpOracleRecommender, OracleRecommender
 from .pairing import trial_end, trial_records
 from .protocols import SCENARIOS
@@ -51,40 +55,22 @@ def run_study_trials(
     cap: int = 20,
     progress: Callable[[int, int], None] | None = None,
     recommender: str = "paper",
-    train_subjects=None,
     members: int = 8,
-    tune: bool = True,
     model=None,
-    tune_subjects: int = 8,
 ) -> dict:
     """Train the paper's model on ``dataset`` (core), then run all strategies.
 
     ``recommender`` is the strategy reported in ``table7``/``agreement``/``reached``; every other
     one is in ``baselines``. With ``recommender="forward"`` the forward strategy is trained
-    (``core.forward.train_forward``, ``members`` bootstrap members), tuned on closed-loop trials
-    of ``train_subjects`` (the training study's virtual subjects; :mod:`gaitloop.sim.tuning`)
-    when ``tune`` and they are given (the first ``tune_subjects`` of them in folds of 4, all ten
-    scenarios, each fold with a model refitted without it so that they are as unseen as the test
-    subjects), and ``paper``
-    joins the baselines. ``model`` skips training.
+    exactly as the training job ships it (``core.forward.train_forward``, ``members`` bootstrap
+    members, the ``ForwardConfig`` defaults), and ``paper`` joins the baselines. ``model`` skips
+    training.
     """
-    from gaitloop.core.control import MeanReversionRecommender, PaperRecommender, RandomRecommender
-    from gaitloop.core.model import Hyperparameters, train_model
-
     if recommender not in ("paper", "forward"):
         raise ValueError(f"unknown recommender {recommender!r} (paper, forward)")
     model = model or train_model(dataset, Hyperparameters())
-    tuning = None
-    if recommender == "forward":
-        from gaitloop.core.forward import ForwardRecommender, train_forward
-
-        if model.forward is None:
-            model = train_forward(dataset, model, members=members, seed=seed)
-        if tune and train_subjects:
-            from .tuning import HISTORY_GRID, tune_forward_held_out
-
-            model, tuning = tune_forward_held_out(dataset, model, list(train_subjects)[:tune_subjects],
-                                                  seed=seed, cap=cap, grid=HISTORY_GRID)
+    if recommender == "forward" and model.forward is None:
+        model = train_forward(dataset, model, members=members, seed=seed)
     mean_settings = np.asarray(dataset.settings, dtype=float).mean(axis=0)
     subjects, profiles = unseen_draw(n_subjects, seed)
     factories = {
@@ -131,8 +117,7 @@ def run_study_trials(
         out["stop_reasons"] = _stop_reasons(results["forward"])
         out["forward"] = {"config": model.forward.config.to_dict(),
                           "forward_r2": model.forward.forward.r2,
-                          "members": len(model.forward.members),
-                          "tuning": tuning}
+                          "members": len(model.forward.members)}
     return out
 
 

@@ -1,4 +1,4 @@
-"""Development folds of the forward strategy on *training* subjects (issue 9, round 3).
+"""Development folds of the forward strategy on *training* subjects.
 
 The test subjects (``simulate trials``' T-01…T-10) are for the final run only; development runs
 here, on the training study's own virtual subjects: a fold of them is held out, the paper model

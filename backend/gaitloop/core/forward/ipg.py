@@ -1,4 +1,4 @@
-"""An estimate of a subject's own physiological settings (its IPG) from one measurement (issue 9).
+"""An estimate of a subject's own physiological settings (its IPG) from one measurement.
 
 The data-collection study records every subject's initial physiological gait settings (the IPG,
 Table VIII set 1 — the settings the therapists found physiological before the perturbations),
@@ -11,13 +11,13 @@ normalised IPG, ridge penalty ``l2`` (relative to N, on standardised columns), f
 per condition of all training subjects. Settings enter as regressors because with 100 % guidance
 the angle features follow the settings: the deviation from the IPG shows in torques and timing,
 and the IPG is "settings minus that deviation". In a trial every visit gives an estimate; the
-strategy pools them (``core.forward``), which averages the per-walk noise.
+strategy pools them (:func:`~gaitloop.core.forward.moves.pooled_ipg`), which averages the per-walk noise.
 
 Leave-one-subject-out on the simulated 16-subject study (docs/recommender.md): mean |p̃̂ − p̃|
 pooled over a subject's conditions is below one grid step for every setting, and 2–5× below the
 population mean's error for speed and orthosis speed.
 
-Subject covariates (round 4): height and mass are recorded for every subject and set part of the
+Subject covariates: height and mass are recorded for every subject and set part of the
 IPG (stride length scales with height, BWS with mass). When the training data carry them,
 :func:`fit_ipg` also fits the same ridge with the two as more regressors,
 z = [x48, s̃, height (m), mass (kg)] (57,), and stores it as the estimator's ``body`` companion;
@@ -73,7 +73,7 @@ class IpgModel:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> IpgModel:
         return cls(np.asarray(d["mu"], float), np.asarray(d["sd"], float),
-                   np.asarray(d["m"], float), np.asarray(d["B"], float), float(d.get("l2", 1.0)),
+                   np.asarray(d["m"], float), np.asarray(d["B"], float), float(d["l2"]),
                    None if d.get("body") is None else cls.from_dict(d["body"]))
 
 

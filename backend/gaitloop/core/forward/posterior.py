@@ -1,6 +1,6 @@
-"""Per-trial Bayesian update of the subject-IPG estimate from the trial's ratings (issue 9, round 6).
+"""Per-trial Bayesian update of the subject-IPG estimate from the trial's ratings .
 
-The IPG estimator (:mod:`gaitloop.core.ipg_model`) has a per-subject bias (≈ 0.6 grid steps) that
+The IPG estimator (:mod:`gaitloop.core.forward.ipg`) has a per-subject bias (≈ 0.6 grid steps) that
 pooling over a trial's visits cannot remove. The therapist's ratings of those visits carry the
 missing information: a phase rated 3 says the settings walked are near the IPG, a 1 that they are
 far. This module makes that precise.
@@ -19,14 +19,14 @@ scale). The negative log-likelihood over all rating rows of all raters is convex
 predictor and the thresholds — and is minimised per phase by L-BFGS-B with the bounds A ≥ 0,
 Δ ≥ 10⁻³. Cross terms of A are not fitted (they would need a semidefinite constraint); the
 phases are treated as independent given d (the therapist's bout impression, shared by the four
-phases of a walk, makes that an over-count of the evidence; see ``weight``).
+phases of a walk, makes that an over-count of the evidence).
 
 **Posterior** in a trial. Prior q ~ N(q̂, diag(σ²)) on the IPG q = p / step in grid steps, q̂ the
-strategy's pooled estimate, σ (7,) per setting the estimator's error on *held-out* training
-subjects (cross-fitted by :func:`cross_fitted_sd`, in grid steps) or a configured value; the
-likelihood of every rated visit v of the trial (settings s_v, ratings r_v)::
+strategy's pooled estimate, σ the configured prior sd in grid steps
+(``ForwardConfig.posterior_sd``); the likelihood of every rated visit v of the trial (settings
+s_v, ratings r_v)::
 
-    −log π(q) = ½ Σ_k ((q_k − q̂_k)/σ_k)² − w Σ_v Σ_j log P(r_vj | d = s_v/step − q) + const
+    −log π(q) = ½ Σ_k ((q_k − q̂_k)/σ_k)² − Σ_v Σ_j log P(r_vj | d = s_v/step − q) + const
 
 minimised (MAP) by L-BFGS-B from q̂ within the device range. Without rated visits the MAP is the
 prior mean. Pure functions, no I/O.
@@ -42,10 +42,10 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import expit, log_expit
 
-from .settings import N_SETTINGS, SETTING_HI, SETTING_LO, SETTING_STEPS
+from ..recommendation import StepContext
+from ..settings import N_SETTINGS, SETTING_HI, SETTING_LO, SETTING_STEPS
 
-__all__ = ["RatingLikelihood", "cross_fitted_sd", "fit_rating_likelihood", "posterior_ipg",
-           "rated_visits"]
+__all__ = ["RatingLikelihood", "fit_rating_likelihood", "posterior_ipg", "rated_visits"]
 
 _MIN_DELTA = 1e-3
 
@@ -83,15 +83,12 @@ class RatingLikelihood:
         A: (4, 7) curvature A_jk ≥ 0 per phase j and setting k (latent units per grid step²).
         theta: (4,) lower threshold θ_j1 (latent units).
         delta: (4,) gap Δ_j = θ_j2 − θ_j1 > 0.
-        sd: (7,) cross-fitted sd of the IPG estimator's error per setting (grid steps; the
-            posterior's default prior sd), or None when not fitted.
         nll: mean negative log-likelihood per rating on the training rows (diagnostic).
     """
 
     A: np.ndarray
     theta: np.ndarray
     delta: np.ndarray
-    sd: np.ndarray | None = None
     nll: float | None = None
 
     def latent(self, d: np.ndarray) -> np.ndarray:
@@ -117,24 +114,22 @@ class RatingLikelihood:
 
     def to_dict(self) -> dict[str, Any]:
         return {"A": self.A.tolist(), "theta": self.theta.tolist(), "delta": self.delta.tolist(),
-                "sd": None if self.sd is None else self.sd.tolist(), "nll": self.nll}
+                "nll": self.nll}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RatingLikelihood:
         return cls(np.asarray(d["A"], float), np.asarray(d["theta"], float),
-                   np.asarray(d["delta"], float),
-                   None if d.get("sd") is None else np.asarray(d["sd"], float), d.get("nll"))
+                   np.asarray(d["delta"], float), d.get("nll"))
 
 
-def fit_rating_likelihood(settings: np.ndarray, ipg: np.ndarray, ratings: np.ndarray,
-                          sd: np.ndarray | None = None) -> RatingLikelihood:
+def fit_rating_likelihood(settings: np.ndarray, ipg: np.ndarray, ratings: np.ndarray
+                          ) -> RatingLikelihood:
     """Maximum-likelihood fit of :class:`RatingLikelihood`, one convex problem per phase.
 
     Args:
         settings: (N, 7) physical settings walked, one row per rating row (all raters).
         ipg: (N, 7) physical IPG of each row's subject.
         ratings: (N, 4) ratings 1..3 in PHASES order.
-        sd: (7,) prior sd to store (grid steps), e.g. from :func:`cross_fitted_sd`.
     """
     D2 = ((np.asarray(settings, float) - np.asarray(ipg, float)) / SETTING_STEPS) ** 2  # (N, 7)
     R = np.asarray(ratings, int)
@@ -155,19 +150,11 @@ def fit_rating_likelihood(settings: np.ndarray, ipg: np.ndarray, ratings: np.nda
                        options={"maxiter": 2000, "gtol": 1e-9})
         A[j], theta[j], delta[j] = res.x[:N_SETTINGS], res.x[N_SETTINGS], res.x[N_SETTINGS + 1]
         total += float(res.fun)
-    return RatingLikelihood(A, theta, delta, None if sd is None else np.asarray(sd, float),
-                            total / R.shape[1])
-
-
-def cross_fitted_sd(errors: np.ndarray) -> np.ndarray:
-    """Per-setting RMS (7,) of held-out estimation errors (n, 7), in grid steps."""
-    e = np.asarray(errors, float).reshape(-1, N_SETTINGS)
-    return np.sqrt(np.mean(e * e, axis=0))
+    return RatingLikelihood(A, theta, delta, total / R.shape[1])
 
 
 def posterior_ipg(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndarray | float,
-                  visits: Sequence[tuple[np.ndarray, np.ndarray]], *, weight: float = 1.0,
-                  bias_sd: float | None = None) -> np.ndarray:
+                  visits: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
     """MAP of the subject's IPG (physical (7,)) given the trial's rated visits.
 
     Args:
@@ -175,11 +162,6 @@ def posterior_ipg(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndarray 
         prior_phys: (7,) prior mean, physical units (the strategy's pooled estimate).
         sd: prior sd in grid steps, (7,) or a scalar for all settings (> 0).
         visits: (physical settings (7,), ratings (4,)) of every rated visit of the trial.
-        weight: w, the likelihood's weight (1: the model as fitted; < 1 tempers it).
-        bias_sd: when given (> 0, latent units), the trial's rater gets a bias b ~ N(0, bias_sd²)
-            shared by all the trial's ratings (u_j − b: b > 0 a stricter rater), estimated with q
-            and marginalised by the joint MAP. The fitted likelihood pools all raters, so
-            without it a strict rater's 2s all read as "far from the IPG" (round 9).
 
     Returns:
         The MAP in physical units, inside the device range; the prior mean without visits.
@@ -191,33 +173,22 @@ def posterior_ipg(lik: RatingLikelihood, prior_phys: np.ndarray, sd: np.ndarray 
     S = np.stack([np.asarray(s, float) for s, _ in visits]) / SETTING_STEPS  # (n, 7)
     R = np.stack([np.asarray(r, int) for _, r in visits])  # (n, 4)
 
-    with_bias = bias_sd is not None
-    if with_bias and not bias_sd > 0:
-        raise ValueError(f"bias_sd must be > 0, got {bias_sd}")
-
-    def f(x: np.ndarray) -> tuple[float, np.ndarray]:
-        q, b = (x[:N_SETTINGS], x[N_SETTINGS]) if with_bias else (x, 0.0)
+    def f(q: np.ndarray) -> tuple[float, np.ndarray]:
         d = S - q
-        ll, du, _ = _terms(lik.latent(d) - b, lik.theta, lik.delta, R)
+        ll, du, _ = _terms(lik.latent(d), lik.theta, lik.delta, R)
         # ∂u_j/∂q_k = 2 A_jk d_k
         g_ll = 2.0 * np.einsum("vj,jk,vk->k", du, lik.A, d)
         z = (q - q0) / sig
-        val, g = 0.5 * float(z @ z) - weight * float(ll.sum()), z / sig - weight * g_ll
-        if not with_bias:
-            return val, g
-        zb = b / bias_sd
-        return val + 0.5 * zb * zb, np.append(g, zb / bias_sd + weight * float(du.sum()))
+        return 0.5 * float(z @ z) - float(ll.sum()), z / sig - g_ll
 
     bounds = list(zip(SETTING_LO / SETTING_STEPS, SETTING_HI / SETTING_STEPS, strict=True))
-    x0 = np.append(q0, 0.0) if with_bias else q0
-    res = minimize(f, x0, jac=True, method="L-BFGS-B",
-                   bounds=bounds + [(None, None)] if with_bias else bounds)
-    return np.clip(res.x[:N_SETTINGS] * SETTING_STEPS, SETTING_LO, SETTING_HI)
+    res = minimize(f, q0, jac=True, method="L-BFGS-B", bounds=bounds)
+    return np.clip(res.x * SETTING_STEPS, SETTING_LO, SETTING_HI)
 
 
-def rated_visits(ctx: Any) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(physical settings (7,), ratings (4,)) of every rated visit of a
-    :class:`~gaitloop.core.control.StepContext`: its history, then the current walk."""
+def rated_visits(ctx: StepContext) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(physical settings (7,), ratings (4,)) of every rated visit of the trial: its history,
+    then the current walk."""
     out = [(np.asarray(v.settings, float), np.asarray(v.ratings, int)) for v in ctx.history
            if v.ratings is not None]
     if ctx.ratings is not None:
