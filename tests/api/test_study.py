@@ -51,6 +51,7 @@ def _csvs(client) -> dict[str, list[dict[str, str]]]:
     assert res.status_code == 200, res.text
     assert res.headers["content-type"] == "application/zip"
     zf = zipfile.ZipFile(io.BytesIO(res.content))
+    csv.field_size_limit(max(csv.field_size_limit(), 1 << 24))  # models.csv holds the parameters
     return {n[:-4]: list(csv.DictReader(io.StringIO(zf.read(n).decode())))
             for n in zf.namelist() if n.endswith(".csv") and "/" not in n}
 

@@ -89,7 +89,7 @@ def test_closed_loop_reaches_with_fewer_adaptations_than_the_one_step_oracle() -
                 trials.append(run_trial(s, sc, make(oracle_target(s)), therapist, seed=1000 * j + sc.number))
         out[name] = trials
     jump = summarise(out["jump"])
-    assert jump["reached"] >= 0.9, jump
+    assert jump["reached_share"] >= 90.0, jump
     assert jump["ground_truth"]["end"] < jump["ground_truth"]["start"]
     assert sum(t.adaptations for t in out["jump"]) < sum(t.adaptations for t in out["one"])
     # every trial ends with the strategy's own stop, never at the cap
@@ -109,6 +109,6 @@ def test_one_step_without_the_rated_stop_moves_as_the_oracle() -> None:
 
 
 def test_default_move_sizes_are_forwards() -> None:
-    from gaitloop.core.forward_model import ForwardConfig
+    from gaitloop.core.forward import ForwardConfig
 
     assert JumpOracleRecommender(TARGET).max_steps == tuple(ForwardConfig().max_steps)

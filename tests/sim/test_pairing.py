@@ -63,9 +63,9 @@ def test_trials_output_keeps_a_record_per_trial_and_strategy() -> None:
     assert set(out["trials"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     for name, recs in out["trials"].items():
         assert [(r["subject"], r["scenario"]) for r in recs] == [("T-01", 1), ("T-01", 6)], name
-        reached = sum(r["reached_at"] is not None for r in recs) / len(recs)
+        reached = sum(r["reached_at"] is not None for r in recs)  # Table VII: a count of trials
         summary = out["baselines"][name]["reached"] if name != "paper" else out["reached"]
-        assert reached == pytest.approx(summary)
+        assert reached == summary
 
 
 def test_compare_command_pairs_two_saved_runs(tmp_path) -> None:

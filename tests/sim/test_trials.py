@@ -29,7 +29,7 @@ def oracle_trials():
 
 def test_oracle_reaches_physiological_gait(oracle_trials) -> None:
     summary = summarise(oracle_trials)
-    assert summary["reached"] >= 0.95, summary
+    assert summary["reached_share"] >= 95.0, summary
     assert summary["ground_truth"]["end"] < summary["ground_truth"]["start"]
     assert all(t.steps[-1].stop for t in oracle_trials)
 

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
+import json
 
 import pytest
 
-from gaitloop.core.trials import StepRecord, TrialRecord, table7, table7_by_strategy
+from gaitloop.core.trials import ROW_KEYS, StepRecord, TrialRecord, table7, table7_by_strategy
 
 
 def _trial(subject: str, sums: list[float], phys_at: int | None, stop_at: int | None = None,
@@ -37,10 +37,11 @@ def test_table7_hand_computed() -> None:
     assert s1["improved"] == pytest.approx(60.0) and s1["not_degraded"] == pytest.approx(80.0)
     assert (s1["agree"], s1["disagree"], s1["unsure"]) == (3, 1, 1)
     s2 = t["subjects"]["S2"]
-    assert math.isnan(s2["apt"]) and s2["not_reached"] == 1 and s2["adaptations_not_reached"] == 4
+    assert s2["apt"] is None and s2["not_reached"] == 1 and s2["adaptations_not_reached"] == 4
     assert s2["no_response"] == 4 and s2["apt_algorithm"] == 4
     o = t["overall"]
     assert o["trials"] == 3 and o["apt"] == pytest.approx(2.5) and o["reached"] == 2
+    assert o["reached_share"] == pytest.approx(200 / 3) and list(o) == list(ROW_KEYS)
     # all 9 adaptations: +2,0,+3,−1,+3,+1,0,+1,0 → 5 up, 8 not down
     assert o["improved"] == pytest.approx(500 / 9) and o["not_degraded"] == pytest.approx(800 / 9)
     assert o["apt_algorithm"] == pytest.approx(3.5) and o["algorithm_not_reached"] == 1
@@ -48,7 +49,8 @@ def test_table7_hand_computed() -> None:
 
 def test_physiological_at_start_counts_zero() -> None:
     t = table7([_trial("S1", [12], phys_at=0)])
-    assert t["overall"]["apt"] == 0 and math.isnan(t["overall"]["improved"])
+    assert t["overall"]["apt"] == 0 and t["overall"]["improved"] is None  # None, never NaN
+    json.dumps(t, allow_nan=False)
 
 
 def test_by_strategy_and_validation() -> None:

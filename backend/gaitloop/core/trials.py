@@ -8,7 +8,8 @@ measurement after the k-th applied adaptation. Definitions (also in docs/method.
   physiological, the index k of the first step with ``therapist_physiological`` (the square
   marker of Fig. 6). Trials that never reach it are *not* counted in APT (they have no value);
   they are reported separately as ``not_reached`` together with the mean number of adaptations
-  they ran (``adaptations_not_reached``), so the censoring is visible.
+  they ran (``adaptations_not_reached``), so the censoring is visible. ``reached`` counts the
+  trials that reached it and ``reached_share`` is that count as a share (in %) of ``trials``.
 * **APT (algorithm)**: the same with the first ``algorithm_stop`` (the diamond marker);
   ``algorithm_not_reached`` counts trials in which the algorithm never said stop.
 * **improved** / **not degraded**: share (in %) of adaptations k = 1..K after which the sum of
@@ -20,6 +21,9 @@ measurement after the k-th applied adaptation. Definitions (also in docs/method.
 * **agreement**: counts of responses ``agree`` (✓), ``disagree`` (✗), ``unsure`` (?) to the
   recommendations, and ``no_response`` for steps that had a recommendation but no answer.
   A step's ``response`` is the answer to the recommendation made at that measurement.
+
+A summary row is JSON-ready: counts are ints, shares and means floats, and a value that does not
+exist (APT of a group that never reached, a share of zero adaptations) is None, never NaN.
 """
 
 from __future__ import annotations
@@ -30,9 +34,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RESPONSES", "StepRecord", "TrialRecord", "summarise", "table7", "table7_by_strategy"]
+__all__ = ["RESPONSES", "ROW_KEYS", "StepRecord", "TrialRecord", "summarise", "table7",
+           "table7_by_strategy"]
 
 RESPONSES: tuple[str, ...] = ("agree", "disagree", "unsure")
+
+ROW_KEYS: tuple[str, ...] = (
+    "trials", "apt", "improved", "not_degraded", "adaptations", "reached", "reached_share",
+    "not_reached", "adaptations_not_reached", "apt_algorithm", "algorithm_not_reached",
+    *RESPONSES, "no_response",
+)
+"""The keys of a :func:`summarise` row, in the order the tables show them."""
 
 
 @dataclass(frozen=True)
@@ -90,12 +102,23 @@ class TrialRecord:
         return None
 
 
-def _pct(num: int, den: int) -> float:
-    return 100.0 * num / den if den else float("nan")
+def _pct(num: int, den: int) -> float | None:
+    """``num`` as a share (in %) of ``den``; None when ``den`` is 0."""
+    return 100.0 * num / den if den else None
+
+
+def _mean(values: Sequence[int]) -> float | None:
+    return float(np.mean(values)) if values else None
 
 
 def summarise(records: Sequence[TrialRecord]) -> dict[str, Any]:
-    """Table VII row and agreement counts for a group of trials (definitions above)."""
+    """Table VII row and agreement counts for a group of trials (definitions above).
+
+    Returns the keys :data:`ROW_KEYS`: ``trials``, ``adaptations``, ``reached``, ``not_reached``,
+    ``algorithm_not_reached`` and the answer counts are ints; ``apt``, ``apt_algorithm`` and
+    ``adaptations_not_reached`` are means in adaptations, ``improved``, ``not_degraded`` and
+    ``reached_share`` shares in %; each of these is None when it does not exist.
+    """
     apt = [t.first("therapist_physiological") for t in records]
     alg = [t.first("algorithm_stop") for t in records]
     reached = [a for a in apt if a is not None]
@@ -118,14 +141,15 @@ def summarise(records: Sequence[TrialRecord]) -> dict[str, Any]:
                 counts["no_response"] += 1
     return {
         "trials": len(records),
-        "apt": float(np.mean(reached)) if reached else float("nan"),
+        "apt": _mean(reached),
         "improved": _pct(up, n_adapt),
         "not_degraded": _pct(same_or_up, n_adapt),
         "adaptations": n_adapt,
         "reached": len(reached),
+        "reached_share": _pct(len(reached), len(records)),
         "not_reached": len(not_reached),
-        "adaptations_not_reached": float(np.mean(not_reached)) if not_reached else float("nan"),
-        "apt_algorithm": float(np.mean(alg_reached)) if alg_reached else float("nan"),
+        "adaptations_not_reached": _mean(not_reached),
+        "apt_algorithm": _mean(alg_reached),
         "algorithm_not_reached": len(alg) - len(alg_reached),
         **counts,
     }

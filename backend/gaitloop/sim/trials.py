@@ -16,11 +16,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 
 from gaitloop.core.features import extract_features
 from gaitloop.core.settings import SETTING_KEYS, as_array
+from gaitloop.core.trials import RESPONSES, StepRecord, TrialRecord
+from gaitloop.core.trials import summarise as core_summarise
 
 from .ground_truth import ground_truth
 from .physiology import ipg_settings
@@ -39,7 +42,7 @@ GT_TIE = 1e-6
 OBSERVATION_THRESHOLD = 0.8
 
 __all__ = ["TrialResult", "TrialStep", "calibration", "make_context", "run_trial", "seeded_trial",
-           "summarise"]
+           "summarise", "to_record", "to_records"]
 
 
 @dataclass
@@ -144,41 +147,58 @@ def run_trial(
     return result
 
 
+def to_record(trial: TrialResult) -> TrialRecord:
+    """The core :class:`~gaitloop.core.trials.TrialRecord` of a simulated trial (every step rated;
+    the algorithm's stop is the strategy's, the physiological mark the virtual therapist's)."""
+    return TrialRecord(
+        subject=trial.subject, strategy=trial.recommender, scenario=trial.scenario,
+        steps=tuple(StepRecord(ratings_sum=float(np.sum(s.ratings)), response=s.response,
+                               algorithm_stop=s.stop, therapist_physiological=s.physiological,
+                               setting=s.setting, direction=s.direction)
+                    for s in trial.steps))
+
+
+def to_records(trials: Sequence[TrialResult]) -> list[TrialRecord]:
+    """:func:`to_record` of each trial, in order."""
+    return [to_record(t) for t in trials]
+
+
 def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
-    """Table VII-style metrics, agreement counts, reached share and ground-truth change."""
-    improved = not_degraded = n_adapt = gt_improved = gt_not_degraded = 0
-    agree = {"agree": 0, "disagree": 0, "unsure": 0}
-    apts = []
+    """The Table VII row of :func:`gaitloop.core.trials.summarise` (the study tables' own) for
+    these trials, plus the simulator's ground-truth columns.
+
+    Keys: every key of :data:`gaitloop.core.trials.ROW_KEYS` (``reached`` a count of trials,
+    ``reached_share``, ``improved`` and ``not_degraded`` shares in %, a value that does not
+    exist None), then
+
+    * ``improved_gt`` / ``not_degraded_gt``: share (in %) of the adaptations after which the
+      ground-truth index fell / did not rise (ties within ``GT_TIE``): the same two shares on the
+      simulator's hidden index instead of the ratings sum (not the paper's definition);
+    * ``ground_truth``: ``{"start", "end"}``, the mean ground-truth index of the trials' first
+      and last measurement;
+    * ``agreement``: ``{"agree", "disagree", "unsure"}``, the answer counts of the row grouped
+      as ``simulate trials --json`` reports them.
+
+    Every value is JSON-ready (None, never NaN).
+    """
+    row = core_summarise(to_records(trials))
+    gt_improved = gt_not_degraded = n_adapt = 0
     for t in trials:
-        sums = [int(s.ratings.sum()) for s in t.steps]
         gts = [s.ground_truth for s in t.steps]
-        for k in range(len(t.steps) - 1):
+        for a, b in pairwise(gts):
             n_adapt += 1
-            improved += sums[k + 1] > sums[k]
-            not_degraded += sums[k + 1] >= sums[k]
-            gt_improved += gts[k + 1] < gts[k] - GT_TIE
-            gt_not_degraded += gts[k + 1] <= gts[k] + GT_TIE
-        for s in t.steps:
-            if s.response:
-                agree[s.response] += 1
-        if t.reached_at is not None:
-            apts.append(t.reached_at)
+            gt_improved += b < a - GT_TIE
+            gt_not_degraded += b <= a + GT_TIE
     n = len(trials)
     return {
-        "trials": n,
-        "apt": float(np.mean(apts)) if apts else None,
-        "improved": 100.0 * improved / n_adapt if n_adapt else None,
-        "not_degraded": 100.0 * not_degraded / n_adapt if n_adapt else None,
-        "reached": len(apts) / n if n else None,
-        # the same two shares on the simulator's ground-truth index instead of the ratings sum
-        # (not the paper's definition; reported beside it, docs/recommender.md)
+        **row,
         "improved_gt": 100.0 * gt_improved / n_adapt if n_adapt else None,
         "not_degraded_gt": 100.0 * gt_not_degraded / n_adapt if n_adapt else None,
-        "agreement": agree,
         "ground_truth": {
             "start": float(np.mean([t.steps[0].ground_truth for t in trials])) if n else None,
             "end": float(np.mean([t.steps[-1].ground_truth for t in trials])) if n else None,
         },
+        "agreement": {k: row[k] for k in RESPONSES},
     }
 
 
