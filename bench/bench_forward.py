@@ -1,13 +1,13 @@
-"""Cost of one `forward` recommendation, with and without the round-6 IPG posterior, side by side.
+"""Cost of one `forward` recommendation, with its ensemble (as shipped) and with the main model only.
 
 A live trial waits for this call after every measurement (60 s of walking), so it is reported per
-recommendation; the ratio compares the two configurations on the same contexts, interleaved.
+recommendation; the ratio compares the two on the same contexts, interleaved.
 
 Run:  .venv/bin/python bench/bench_forward.py                (≈ 2 min: trains on a 16-subject study)
       .venv/bin/python bench/bench_forward.py --data /tmp/gl_md40   (a study on disk instead)
 
-What is timed: ``ForwardRecommender.recommend`` with the ensemble (``--members``, default 8) on
-every context of a few seeded closed-loop trials (therapist ratings and the trial's history
+What is timed: ``ForwardRecommender.recommend`` with the ensemble (``--members``, default 8) and
+without it (``ensemble=False``: no confidence) on every context of a few seeded closed-loop trials (therapist ratings and the trial's history
 included, as in the product), each configuration ``--repeat`` times per context.
 """
 
@@ -19,7 +19,6 @@ import platform
 import statistics
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +63,8 @@ def main() -> int:
         dataset = simulate_study(16, seed=1, protocol="multi_deviation").to_dataset()
     model = train_forward(dataset, train_model(dataset, Hyperparameters()), members=args.members, seed=1)
     train_s = time.perf_counter() - t0
-    on = ForwardRecommender(model, replace(model.forward.config, posterior=True))
-    off = ForwardRecommender(model, replace(model.forward.config, posterior=False))
+    on = ForwardRecommender(model)
+    off = ForwardRecommender(model, ensemble=False)
 
     subjects = sample_subjects(args.trials, np.random.default_rng(5), prefix="B")
     profiles = sample_raters(2, np.random.default_rng(6))
@@ -75,10 +74,10 @@ def main() -> int:
         seeded_trial(s, j, SCENARIOS[j % len(SCENARIOS)], lambda _s, _k, rec=rec: rec, profiles, 9, cap=12)
         contexts += rec.contexts
 
-    times: dict[str, list[float]] = {"posterior on": [], "posterior off": []}
+    times: dict[str, list[float]] = {"ensemble": [], "main only": []}
     for _ in range(args.repeat):
         for ctx in contexts:
-            for name, strategy in (("posterior on", on), ("posterior off", off)):
+            for name, strategy in (("ensemble", on), ("main only", off)):
                 t = time.perf_counter()
                 strategy.recommend(ctx)
                 times[name].append(time.perf_counter() - t)
@@ -91,7 +90,7 @@ def main() -> int:
         med[name] = statistics.median(ms)
         print(f"{name:14s} median {med[name]:7.2f} ms   p90 {np.percentile(ms, 90):7.2f} ms   "
               f"max {ms.max():7.2f} ms")
-    print(f"ratio on/off (medians): {med['posterior on'] / med['posterior off']:.2f}")
+    print(f"ratio ensemble/main only (medians): {med['posterior on'] / med['posterior off']:.2f}")
     return 0
 
 

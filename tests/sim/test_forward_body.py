@@ -1,4 +1,4 @@
-"""Subject covariates in the forward strategy's IPG estimate (issue 9, round 4): height and mass
+"""Subject covariates in the forward strategy's IPG estimate: height and mass
 reach the estimator from the data set, the simulator and the stored subject; the covariate model
 is used when they are given and the model without them when they are not."""
 
@@ -12,7 +12,7 @@ import pytest
 from gaitloop.core.control import StepContext, step_recommendation
 from gaitloop.core.dataset import Dataset, DatasetError
 from gaitloop.core.forward import ForwardRecommender, train_forward
-from gaitloop.core.ipg_model import IpgModel, fit_ipg
+from gaitloop.core.forward.ipg import IpgModel, fit_ipg
 from gaitloop.core.model import Hyperparameters, train_model
 from gaitloop.sim.protocols import SCENARIOS, scenario_settings
 from gaitloop.sim.subjects import chart_body
@@ -94,17 +94,16 @@ class _SpyIpg:
         return np.asarray(s_norm, float)
 
 
-@pytest.mark.parametrize(("use", "height", "mass", "seen"), [
-    (True, 1.8, 82.0, (1.8, 82.0)),
-    (True, None, 82.0, None),   # one of them unknown → the estimator without covariates
-    (True, None, None, None),
-    (False, 1.8, 82.0, None),   # option off → without covariates
+@pytest.mark.parametrize(("height", "mass", "seen"), [
+    (1.8, 82.0, (1.8, 82.0)),
+    (None, 82.0, None),   # one of them unknown → the estimator without covariates
+    (None, None, None),
 ])
-def test_the_strategy_passes_the_subject_body_to_the_estimator(trained, use, height, mass, seen) -> None:
+def test_the_strategy_passes_the_subject_body_to_the_estimator(trained, height, mass, seen) -> None:
     study, ds, model = trained
     spy = _SpyIpg()
     m = replace(model, forward=replace(model.forward, ipg=spy, members=()))
-    rec = ForwardRecommender(m, replace(m.forward.config, ipg_body=use), ensemble=False)
+    rec = ForwardRecommender(m, ensemble=False)
     s = study.subjects[0]
     ctx = StepContext(features=ds.features[0], settings=scenario_settings(s, SCENARIOS[0]),
                       ratings=np.array([2, 2, 2, 2]), height_m=height, mass_kg=mass)

@@ -1,4 +1,4 @@
-"""Per-subject adaptation of the forward strategy from the trial's ratings (issue 9)."""
+"""Per-subject adaptation of the forward strategy from the trial's ratings and visits."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from gaitloop.core.control import StepContext, Visit
-from gaitloop.core.forward import ForwardConfig, ForwardRecommender, _gains, _Trial
-from gaitloop.core.forward_adapt import rating_residuals, revert_target, subject_offsets
+from gaitloop.core.forward import ForwardBundle, ForwardConfig, ForwardRecommender
+from gaitloop.core.forward.adapt import rating_residuals, subject_offsets
+from gaitloop.core.forward.ipg import fit_ipg
+from gaitloop.core.forward.utility import gains
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.sim.protocols import SCENARIOS, scenario_settings
 from gaitloop.sim.therapist import VirtualTherapist, sample_raters
@@ -56,14 +58,14 @@ def test_a_phase_rated_3_is_not_chased() -> None:
     # candidate 0 raises only phase 0 (already rated 3); candidate 1 raises phase 3 (rated 2)
     r_c = np.array([[3.0, 2.0, 2.0, 2.0], [2.0, 2.0, 2.0, 2.6]])
     cfg = ForwardConfig()
-    done = _Trial(np.array([True, False, False, False]))
-    g = _gains(r_now, r_c, cfg, 2.5, done, np.zeros(4))
+    done = np.array([True, False, False, False])
+    g = gains(r_now, r_c, cfg, 2.5, done, np.zeros(4))
     assert g[0] == 0.0 and g[1] > 0.5
     # a predicted drop of a phase rated 3 is paid for
-    g2 = _gains(r_now, np.array([[1.5, 2.0, 2.0, 2.3]]), cfg, 2.5, done, np.zeros(4))
+    g2 = gains(r_now, np.array([[1.5, 2.0, 2.0, 2.3]]), cfg, 2.5, done, np.zeros(4))
     assert g2[0] == pytest.approx(0.3 - cfg.keep_weight * 0.5)
-    # without ratings the old utility counts phase 0's rise
-    assert _gains(r_now, r_c, cfg, 2.5, _Trial(), np.zeros(4))[0] > 0.4
+    # without ratings the population utility counts phase 0's rise
+    assert gains(r_now, r_c, cfg, 2.5, None, np.zeros(4))[0] > 0.4
 
 
 def test_offsets_follow_the_observed_ratings() -> None:
@@ -85,23 +87,12 @@ def _visit_ctx(study, ds, ratings_then, ratings_now):
                              history=hist)
 
 
-def test_a_step_that_lowered_the_ratings_is_reverted_and_not_proposed_again(trained) -> None:
+def test_a_visited_setting_is_not_proposed_again(trained) -> None:
     study, ds, model = trained
-    a, b, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [2, 1, 2, 1])
-    assert np.allclose(revert_target(ctx, 1), a)
-    revert = ForwardRecommender(model, replace(model.forward.config, revert_drop=1))
-    rec = revert.recommend(ctx)
-    assert not rec.stop and np.allclose(rec.proposed, a) and rec.setting == "knee_rom"
-    # back at a: b is not proposed again, and the revert is not itself reverted
-    back = StepContext(features=ds.features[0], settings=a, ratings=np.array([2, 1, 2, 1]),
-                       history=ctx.history + (Visit(b, np.array([2, 1, 2, 1]), ds.features[1]),))
-    assert revert_target(back, 1) is None
-    for _ in range(2):
-        nxt = revert.recommend(back)
-        assert nxt.stop or not np.allclose(nxt.proposed, b)
-    # with revert off the same context does not go back
-    off = ForwardRecommender(model, replace(model.forward.config, revert_drop=0)).recommend(ctx)
-    assert off.stop or not np.allclose(off.proposed, a)
+    a, _, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [2, 1, 2, 1])
+    for c in (ctx, replace(ctx, ratings=None)):
+        rec = ForwardRecommender(model).recommend(c)
+        assert rec.stop or not np.allclose(rec.proposed, a)
 
 
 def test_stop_when_the_therapist_rated_all_four_3(trained) -> None:
@@ -114,38 +105,24 @@ def test_stop_when_the_therapist_rated_all_four_3(trained) -> None:
     assert not ForwardRecommender(model).recommend(worse).stop
 
 
-def test_old_contexts_without_history_still_work(trained) -> None:
+def test_a_context_without_ratings_or_history_works(trained) -> None:
     study, ds, model = trained
     u = scenario_settings(study.subjects[0], SCENARIOS[3])
-    old = StepContext(features=ds.features[3], settings=u)
-    a = ForwardRecommender(model).recommend(old)
-    b = ForwardRecommender(model, replace(model.forward.config, adapt=False)).recommend(
-        replace(old, ratings=np.array([2, 2, 2, 2])))
-    assert (a.setting, a.direction, a.stop, a.confidence) == (b.setting, b.direction, b.stop,
-                                                              b.confidence)
-    assert np.allclose(a.proposed, b.proposed)
+    rec = ForwardRecommender(model).recommend(StepContext(features=ds.features[3], settings=u))
+    assert rec.strategy == "forward" and rec.confidence is not None
+    assert rec.stop == (rec.setting is None)
 
 
 def test_ipg_estimate_fit_and_storage(trained) -> None:
     import json
-
-    from gaitloop.core.forward import ForwardBundle
-    from gaitloop.core.ipg_model import fit_ipg
 
     rng = np.random.default_rng(3)
     X, S = rng.normal(size=(300, 48)), rng.uniform(0.2, 0.8, size=(300, 7))
     P = np.clip(0.5 + 0.1 * X[:, :7] + 0.5 * (S - 0.5), 0, 1)
     ipg = fit_ipg(X, S, P, l2=1e-3)
     assert np.abs(np.array([ipg.predict(X[i], S[i]) for i in range(300)]) - P).max() < 0.02
-    _, ds, model = trained
+    _, _, model = trained
     d = json.loads(json.dumps(model.forward.to_dict()))
     assert "ipg" in d and all("ipg" in m for m in d["members"])
     back = ForwardBundle.from_dict(d)
     assert np.allclose(back.ipg.B, model.forward.ipg.B)
-    d.pop("ipg")  # a bundle stored before the estimator: the strategy uses the utility only
-    old = replace(model, forward=ForwardBundle.from_dict(d))
-    assert old.forward.ipg is None
-    ctx = StepContext(features=ds.features[2], settings=ds.settings[2])
-    a = ForwardRecommender(old).recommend(ctx)
-    b = ForwardRecommender(model, replace(model.forward.config, target=False)).recommend(ctx)
-    assert (a.setting, a.direction, a.stop) == (b.setting, b.direction, b.stop)

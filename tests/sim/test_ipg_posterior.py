@@ -1,17 +1,15 @@
-"""Round 6 (issue 9): the ratings-vs-deviation likelihood and the per-trial IPG posterior."""
+"""The ratings-vs-deviation likelihood and the per-trial IPG posterior of the forward strategy."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
-import gaitloop.core.forward as forward_mod
+import gaitloop.core.forward.recommender as recommender_mod
 from gaitloop.core.control import StepContext, Visit
-from gaitloop.core.forward import ForwardConfig, ForwardRecommender
-from gaitloop.core.forward_model import ForwardBundle
-from gaitloop.core.ipg_posterior import (
+from gaitloop.core.forward import ForwardBundle, ForwardConfig, ForwardRecommender
+from gaitloop.core.forward.posterior import (
     RatingLikelihood,
     fit_rating_likelihood,
     posterior_ipg,
@@ -47,7 +45,7 @@ def test_the_fit_recovers_a_known_ordinal_model() -> None:
     ipg = MID + rng.integers(-3, 4, (n, 7)) * SETTING_STEPS  # many subjects
     s = ipg + rng.uniform(-4, 4, (n, 7)) * SETTING_STEPS
     r = _sample(TRUE, s, ipg, rng)
-    fit = fit_rating_likelihood(s, ipg, r, sd=np.ones(7))
+    fit = fit_rating_likelihood(s, ipg, r)
     assert np.all(fit.A >= 0)
     assert np.abs(fit.A - TRUE.A).max() < 0.05
     assert np.abs(fit.theta - TRUE.theta).max() < 0.3
@@ -93,22 +91,12 @@ def test_rated_visits_read_the_history_and_the_current_walk() -> None:
 def test_the_likelihood_is_stored_in_the_bundle(trained) -> None:
     _, _, model = trained
     b = model.forward
-    assert b.posterior is not None and b.posterior.sd is not None
-    assert b.posterior.sd.shape == (7,) and np.all(b.posterior.sd > 0)
     assert np.all(b.posterior.A >= 0) and b.posterior.A.shape == (4, 7)
     again = ForwardBundle.from_dict(b.to_dict())
-    for f in ("A", "theta", "delta", "sd"):
+    for f in ("A", "theta", "delta"):
         assert np.array_equal(getattr(again.posterior, f), getattr(b.posterior, f))
     assert again.posterior.nll == b.posterior.nll
-    # a bundle stored before round 6 (no "posterior" key) loads without it
-    old = b.to_dict()
-    del old["posterior"]
-    assert ForwardBundle.from_dict(old).posterior is None
-    cfg = ForwardConfig.from_dict(replace(b.config, posterior=True, posterior_sd=0.5).to_dict())
-    assert cfg.posterior and cfg.posterior_sd == 0.5
-    # on by default since round 6 (0.5 grid steps); a configuration stored with it off stays off
-    assert ForwardConfig().posterior and ForwardConfig.from_dict({}).posterior_sd == 0.5
-    assert not ForwardConfig.from_dict({"posterior": False}).posterior
+    assert ForwardConfig().posterior_sd == 0.5 and ForwardConfig.from_dict({}).posterior_sd == 0.5
 
 
 def _trials(study, model, cfg, n=3):
@@ -121,16 +109,7 @@ def _trials(study, model, cfg, n=3):
     return out
 
 
-def test_off_changes_nothing(trained) -> None:
-    study, _, model = trained
-    cfg = replace(model.forward.config, posterior=False)
-    before = replace(model, forward=replace(model.forward, posterior=None))  # a pre-round-6 bundle
-    assert _trials(study, model, cfg) == _trials(study, before, cfg)
-    # switched on but without a likelihood in the bundle: as before too
-    assert _trials(study, before, replace(cfg, posterior=True)) == _trials(study, before, cfg)
-
-
-def test_the_strategy_steps_to_the_posterior_when_on(trained, monkeypatch) -> None:
+def test_the_strategy_steps_to_the_posterior(trained, monkeypatch) -> None:
     study, ds, model = trained
     u = scenario_settings(study.subjects[0], SCENARIOS[0])
     k = SETTING_KEYS.index("speed")
@@ -138,30 +117,24 @@ def test_the_strategy_steps_to_the_posterior_when_on(trained, monkeypatch) -> No
     aim[k] = np.clip(u[k] + 2 * SETTING_STEPS[k], SETTING_LO[k], SETTING_HI[k])
     seen = []
 
-    def fake(lik, prior, sd, visits, *, weight=1.0):
-        seen.append((sd, len(visits), weight))
+    def fake(lik, prior, sd, visits):
+        seen.append((sd, len(visits)))
         return aim.copy()
 
-    monkeypatch.setattr(forward_mod, "posterior_ipg", fake)
+    monkeypatch.setattr(recommender_mod, "posterior_ipg", fake)
     hist = (Visit(u, np.array([2, 2, 2, 2]), ds.features[0]),)
     ctx = StepContext(features=ds.features[1], settings=u, ratings=np.array([2, 1, 2, 2]), history=hist)
-    cfg = replace(model.forward.config, posterior=True, posterior_sd=0.7, posterior_weight=0.5)
+    cfg = replace(model.forward.config, posterior_sd=0.7)
     rec = ForwardRecommender(model, cfg, ensemble=False).recommend(ctx)
-    assert seen and seen[0] == (0.7, 2, 0.5)
+    assert seen and seen[0] == (0.7, 2)
     assert not rec.stop and rec.setting == "speed" and rec.direction == 1
-    # the cross-fitted sd when none is configured
-    seen.clear()
-    ForwardRecommender(model, replace(cfg, posterior_sd=None), ensemble=False).recommend(ctx)
-    assert np.array_equal(seen[0][0], model.forward.posterior.sd)
     # without ratings the posterior is not consulted
     seen.clear()
     ForwardRecommender(model, cfg, ensemble=False).recommend(replace(ctx, ratings=None, history=()))
     assert not seen
 
 
-@pytest.mark.parametrize("sd", [None, 0.5])
-def test_a_trial_runs_with_the_posterior_on(trained, sd) -> None:
+def test_a_trial_runs(trained) -> None:
     study, _, model = trained
-    cfg = replace(model.forward.config, posterior=True, posterior_sd=sd)
-    for steps in _trials(study, model, cfg, n=2):
+    for steps in _trials(study, model, model.forward.config, n=2):
         assert len(steps) >= 1
