@@ -87,19 +87,35 @@ def _visit_ctx(study, ds, ratings_then, ratings_now):
                              history=hist)
 
 
-def test_a_visited_setting_is_not_proposed_again(trained) -> None:
+def test_a_move_is_never_undone_with_or_without_ratings(trained) -> None:
+    """The last move was A → B (knee ROM +6°); B → A is never proposed, whatever the ratings say,
+    by the main model or any ensemble member (no member votes for it either)."""
     study, ds, model = trained
     a, _, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [2, 1, 2, 1])
-    for c in (ctx, replace(ctx, ratings=None)):
+    for c in (ctx, replace(ctx, ratings=None), replace(ctx, history=(replace(ctx.history[0], ratings=None),))):
         rec = ForwardRecommender(model).recommend(c)
         assert rec.stop or not np.allclose(rec.proposed, a)
+        r = ForwardRecommender(model)
+        est = r.estimate(c)
+        assert all(not np.allclose(k.proposed, a) for k in est.cands)
+
+
+def test_forward_trials_have_no_aba_move(trained) -> None:
+    from gaitloop.sim.steadiness import has_abab
+
+    study, _, model = trained
+    rec = ForwardRecommender(model, ensemble=False)
+    for i in range(3):
+        th = VirtualTherapist(sample_raters(1, np.random.default_rng(i))[0], np.random.default_rng(30 + i))
+        res = run_trial(study.subjects[i % len(study.subjects)], SCENARIOS[i + 3], rec, th, seed=40 + i, cap=10)
+        assert not has_abab(res)
 
 
 def test_stop_when_the_therapist_rated_all_four_3(trained) -> None:
     study, ds, model = trained
     _, _, ctx = _visit_ctx(study, ds, [2, 2, 2, 2], [3, 3, 3, 3])
     rec = ForwardRecommender(model).recommend(ctx)
-    assert rec.stop and rec.reason == "converged"
+    assert rec.stop and rec.reason == "rated_physiological"
     # one phase below 3: no stop (the search goes on while the ratings say "not yet")
     _, _, worse = _visit_ctx(study, ds, [3, 3, 3, 3], [3, 3, 3, 2])
     assert not ForwardRecommender(model).recommend(worse).stop

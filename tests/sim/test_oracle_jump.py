@@ -63,7 +63,7 @@ def test_stops_when_rated_all_three_or_at_the_target() -> None:
     u = TARGET.copy()
     u[0] -= 2 * STEP[0]
     rated = JumpOracleRecommender(TARGET).recommend(_ctx(u, ratings=(3, 3, 3, 3)))
-    assert rated.stop and rated.reason == "converged" and rated.setting is None
+    assert rated.stop and rated.reason == "rated_physiological" and rated.setting is None
     there = JumpOracleRecommender(TARGET).recommend(_ctx(TARGET + 0.4 * STEP))
     assert there.stop and there.reason == "converged"
     blocked = JumpOracleRecommender(TARGET).recommend(_ctx(u, locked=("hip_rom",)))

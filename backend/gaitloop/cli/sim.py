@@ -1,4 +1,4 @@
-"""``gaitloop simulate study | trials | compare`` and ``gaitloop evaluate``.
+"""``gaitloop simulate study | trials | tune | compare`` and ``gaitloop evaluate``.
 
 Register with :func:`register` (adds the ``simulate`` group and the top-level ``evaluate``).
 Heavy imports happen inside the commands so that ``--help`` stays instant.
@@ -99,14 +99,15 @@ def simulate_trials_cmd(
     seed: int = typer.Option(0, "--seed"),
     scenarios: str = typer.Option("1-10", "--scenarios"),
     cap: int = typer.Option(20, "--cap", min=1),
-    recommender: str = typer.Option("paper", "--recommender",
-                                    help="Strategy under test: paper or forward (the others run "
-                                         "as baselines in the same call)."),
+    recommender: str = typer.Option("forward", "--recommender",
+                                    help="Strategy under test: forward (shipped) or paper (the "
+                                         "others run as baselines in the same call)."),
     members: int = typer.Option(8, "--members", min=0, help="Ensemble members (forward)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Train on DATA, then run closed-loop trials (paper §VI) for the chosen strategy and every
-    baseline on the same unseen virtual subjects and scenarios."""
+    """Train on DATA as the training job does (forward: the ForwardConfig defaults), then run
+    closed-loop trials (paper §VI) for the chosen strategy and every baseline on the same unseen
+    virtual subjects and scenarios."""
     from gaitloop.sim.closed_loop import run_study_trials
 
     dataset = _load_dataset(data)
@@ -116,6 +117,52 @@ def simulate_trials_cmd(
                                   progress=lambda i, n: bar.update(1), recommender=recommender,
                                   members=members)
     typer.echo(json.dumps(result, indent=None if as_json else 2))
+
+
+@simulate_app.command("tune")
+def simulate_tune_cmd(
+    data: Path = typer.Option(..., "--data", help="A simulated study (its subjects are regenerated "
+                                                  "from its seed)."),
+    grid: str = typer.Option(..., "--grid", help="One ForwardConfig field and its values, e.g. "
+                                                 "patience=none,3,4,5,6."),
+    folds: int = typer.Option(4, "--folds", min=2, help="Development folds of training subjects."),
+    subjects: int = typer.Option(0, "--subjects", min=0,
+                                 help="Use the first N training subjects (0: all of them)."),
+    seed: int = typer.Option(0, "--seed"),
+    cap: int = typer.Option(20, "--cap", min=1),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Compare values of one forward setting on the TRAINING subjects' development folds (each
+    fold held out of a refitted model; never the test subjects). Prints reached, APT, improved,
+    not degraded (ratings and ground truth) and the A→B→A share per value, to choose or re-check
+    the shipped default."""
+    from gaitloop.sim.tuning import parse_grid, tune_on_folds
+
+    try:
+        name, values = parse_grid(grid)
+    except ValueError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    train = _training_subjects(data)
+    if train is None:
+        typer.echo(f"error: {data} is not a simulated study whose subjects can be regenerated", err=True)
+        raise typer.Exit(2)
+    train = train[:subjects] if subjects else train
+    rows = tune_on_folds(_load_dataset(data), train, name, values, folds=folds, seed=seed, cap=cap)
+    if as_json:
+        typer.echo(json.dumps({"field": name, "folds": folds, "subjects": [s.code for s in train],
+                               "seed": seed, "rows": rows}))
+        return
+
+    def fmt(v: float | None) -> str:
+        return "—" if v is None else f"{v:.1f}"
+
+    typer.echo(f"{name:>12} {'trials':>6} {'reached%':>8} {'APT':>5} {'adapt':>5} {'impr%':>6} "
+               f"{'notdeg%':>7} {'notdegGT%':>9} {'ABA%':>5}")
+    for r in rows:
+        typer.echo(f"{r['value']!s:>12} {r['trials']:>6} {fmt(r['reached']):>8} {fmt(r['apt']):>5} "
+                   f"{fmt(r['adaptations']):>5} {fmt(r['improved']):>6} {fmt(r['not_degraded']):>7} "
+                   f"{fmt(r['not_degraded_gt']):>9} {fmt(r['abab']):>5}")
 
 
 @simulate_app.command("compare")
@@ -174,7 +221,7 @@ def _training_subjects(data: Path):
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``simulate`` (study, trials) and the top-level ``evaluate`` to the root app."""
+    """Add ``simulate`` (study, trials, tune, compare) and the top-level ``evaluate``."""
     app.add_typer(simulate_app, name="simulate")
     app.command("evaluate")(evaluate_cmd)
 

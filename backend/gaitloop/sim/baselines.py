@@ -90,8 +90,8 @@ class JumpOracleRecommender:
     most ``max_steps[k]`` (per setting, SETTINGS order; None: ``forward``'s default
     ``ForwardConfig.max_steps``, 2 grid steps, BWS 3), fewer where the device
     range, the subject's bounds or a lock end the move; the next-largest gap when a setting cannot
-    move at all. Stops ("converged") when the therapist rated all four phases 3 or every gap is
-    below half a grid step; "blocked" when nothing can move. ``stop_when_rated=False`` leaves
+    move at all. Stops ("rated_physiological") when the therapist rated all four phases 3,
+    ("converged") when every gap is below half a grid step; "blocked" when nothing can move. ``stop_when_rated=False`` leaves
     out the rated-3 stop (with ``max_steps`` all 1 it then moves as ``OracleRecommender``).
     """
 
@@ -110,7 +110,8 @@ class JumpOracleRecommender:
         current = np.asarray(ctx.settings, dtype=float)
         if (self.stop_when_rated and ctx.ratings is not None
                 and np.all(np.asarray(ctx.ratings) >= 3)):
-            return step_recommendation(ctx, None, 0, strategy=self.name)
+            return replace(step_recommendation(ctx, None, 0, strategy=self.name),
+                           reason="rated_physiological")
         gaps = (self.target - current) / np.array([s.step for s in SETTINGS])
         order = [i for i in np.argsort(-np.abs(gaps), kind="stable") if abs(gaps[i]) >= 0.5]
         for i in order:

@@ -14,6 +14,7 @@ from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender,
 from .baselines import HeuristicRecommender, JumpOracleRecommender, OracleRecommender
 from .pairing import trial_end, trial_records
 from .protocols import SCENARIOS
+from .steadiness import abab_share
 from .subjects import sample_subjects
 from .therapist import sample_raters
 from .trials import TrialResult, calibration, oracle_target, seeded_trial, summarise
@@ -110,6 +111,8 @@ def run_study_trials(
     }
     # one record per trial and strategy, so that two runs can be paired (sim.pairing)
     out["trials"] = {name: trial_records(tr) for name, tr in results.items()}
+    # share (%) of trials with a move that undoes the one before it (sim.steadiness)
+    out["abab_share"] = {name: abab_share(tr) for name, tr in results.items()}
     if recommender == "forward":
         thr = model.forward.config.unsure_below
         out["confidence"] = calibration(results["forward"], thr)

@@ -16,6 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from gaitloop.core.dataset import Dataset
+from gaitloop.core.forward import ForwardConfig, ForwardRecommender, train_forward
+from gaitloop.core.model import Hyperparameters, TrainedModel, train_model
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS
 
 from .physiology import ipg_settings
@@ -29,18 +32,15 @@ __all__ = ["diagnose", "fold_model", "run_fold"]
 _STEP = np.array([s.step for s in SETTINGS])
 
 
-def fold_model(dataset: Any, hyper: Any, held_out: Sequence[str], *, members: int = 0,
-               seed: int = 0, config: Any = None) -> Any:
+def fold_model(dataset: Dataset, hyper: Hyperparameters, held_out: Sequence[str], *,
+               members: int = 0, seed: int = 0, config: ForwardConfig | None = None) -> TrainedModel:
     """Paper model + forward bundle refitted on ``dataset`` without the ``held_out`` subjects."""
-    from gaitloop.core.forward import train_forward
-    from gaitloop.core.model import train_model
-
     rest = dataset.subset(~np.isin(np.asarray(dataset.subject), list(held_out)))
     return train_forward(rest, train_model(rest, hyper), members=members, seed=seed, config=config)
 
 
 def run_fold(
-    model: Any,
+    model: TrainedModel,
     subjects: Sequence[Subject],
     configs: Mapping[str, Mapping[str, Any]],
     *,
@@ -53,8 +53,7 @@ def run_fold(
     """Trials of every named forward configuration (changes to the bundle's config) and of the
     ``extra`` strategy factories on ``subjects`` × ``scenarios``; the subject's index j is its
     position in the study (from its code), so a subject always gets the same streams."""
-    from gaitloop.core.forward import ForwardRecommender
-
+    assert model.forward is not None, "fold_model's models carry a forward bundle"
     profiles = sample_raters(2, np.random.default_rng(np.random.SeedSequence([seed, 6160])))
     makers: dict[str, Callable[[Subject, int], Any]] = {}
     for name, changes in configs.items():

@@ -9,7 +9,10 @@ moderately well, so the ratings correct them:
   (open-ended at 1 and S, eq. 5 of the paper); the residual of a visit is the signed distance from
   r_j(x) to its rating's interval (0 inside), and the phase's offset is the mean residual over the
   rated visits shrunk towards 0 with ``prior`` pseudo-visits: b_j = Σ e_j / (n + prior);
-* **visited settings**: the trial's visits, so that a move back to one of them can be left out.
+* **visited settings**: the trial's visits; a move back to one of them is never proposed, so no
+  move undoes a recent one (A → B → A) without new evidence;
+* **patience**: how many rated walks in a row have not raised the ratings sum above the best
+  of the trial so far.
 
 Pure functions (no I/O); units: physical settings (7,), ratings 1..3 in PHASES order.
 """
@@ -22,7 +25,8 @@ import numpy as np
 
 from ..recommendation import StepContext
 
-__all__ = ["is_visited", "rated_levels", "rating_residuals", "subject_offsets", "visited"]
+__all__ = ["is_visited", "rated_levels", "rating_residuals", "subject_offsets", "visited",
+           "walks_without_improvement"]
 
 
 def rated_levels(ratings: np.ndarray, levels: int) -> np.ndarray:
@@ -78,3 +82,19 @@ def is_visited(settings: np.ndarray, seen: Sequence[np.ndarray]) -> bool:
     """True when ``settings`` (7,) equals one of ``seen`` (to 1e-6 in physical units)."""
     u = np.asarray(settings, float)
     return any(np.allclose(u, np.asarray(s, float), rtol=0, atol=1e-6) for s in seen)
+
+
+def walks_without_improvement(ctx: StepContext) -> int:
+    """Rated walks of the trial (history, then the current walk; unrated ones are skipped) after
+    the last one whose ratings sum was above that of every rated walk before it (the first rated
+    walk sets the first best). 0 without ratings. Example: sums 8, 9, 9, 8, 9 → 3."""
+    sums = [int(np.sum(v.ratings)) for v in ctx.history if v.ratings is not None]
+    if ctx.ratings is not None:
+        sums.append(int(np.sum(ctx.ratings)))
+    best, since = None, 0
+    for total in sums:
+        if best is None or total > best:
+            best, since = total, 0
+        else:
+            since += 1
+    return since

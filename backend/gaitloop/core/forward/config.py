@@ -48,6 +48,8 @@ class ForwardConfig:
         ipg_pool: the IPG estimate averages the estimates of the trial's last ``ipg_pool``
             visits (0: all of them).
         posterior_sd: prior sd (grid steps) of the IPG posterior given the trial's ratings.
+        patience: stop ("no_improvement") once this many rated walks in a row have not raised
+            the ratings sum above its best so far in the trial; None: never.
     """
 
     margin: float = 0.1
@@ -65,6 +67,7 @@ class ForwardConfig:
     target_tol: float = 0.5
     ipg_pool: int = 2
     posterior_sd: float = 0.5
+    patience: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("margin", "min_gain", "min_gain_rated"):
@@ -83,6 +86,8 @@ class ForwardConfig:
             raise ValueError("ForwardConfig.min_steps must not exceed max_steps for any setting")
         if _integer("ipg_pool", self.ipg_pool) < 0:
             raise ValueError(f"ForwardConfig.ipg_pool must be ≥ 0, got {self.ipg_pool!r}")
+        if self.patience is not None and _integer("patience", self.patience) < 1:
+            raise ValueError(f"ForwardConfig.patience must be ≥ 1 or None, got {self.patience!r}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -9,22 +9,26 @@ evaluate x' (:mod:`.utility`); the first-order view Δr ≈ ∇r(x)ᵀ J Δs̃ i
 One recommendation is three parts:
 
 * **estimate** — what the trial says: the candidate moves (:mod:`.moves`: every unlocked setting,
-  both directions, ``min_steps``..``max_steps`` grid steps, none back to a visited setting while
-  the current walk is rated), the phases rated 3, the trial's rated visits;
+  both directions, ``min_steps``..``max_steps`` grid steps, none back to a setting visited in this
+  trial, so no move undoes a recent one), the phases rated 3, the trial's rated visits;
 * **score** — per model (the main one and each ensemble member): the predicted rewards now
   (corrected by the subject's offsets when rated, :mod:`.adapt`), the utility gain of every
   candidate, and the step towards that model's IPG estimate (the pooled estimate of the last
   ``ipg_pool`` visits, the posterior MAP given the trial's ratings, :mod:`.posterior`);
-* **decide** — stop when the therapist rated all four phases 3; else the step towards the IPG
-  estimate while a setting is more than ``target_tol`` grid steps from it; else, without the
-  current walk's ratings, stop when every phase's reward is ≥ r* + ``margin``; stop ("blocked")
-  when nothing is feasible; else the candidate with the largest gain minus ``step_cost`` per
-  extra grid step, or stop ("converged") when it does not exceed ``min_gain`` (``min_gain_rated``
-  while the ratings say "not yet").
+* **decide** — stop ("rated_physiological") when the therapist rated all four phases 3; stop
+  ("no_improvement") when ``patience`` rated walks in a row did not raise the ratings sum above
+  its best so far; else the step towards the IPG estimate while a setting is more than
+  ``target_tol`` grid steps from it; else, without the current walk's ratings, stop
+  ("converged") when every phase's reward is ≥ r* + ``margin``; stop ("blocked") when nothing is
+  feasible; else the candidate with the largest gain minus ``step_cost`` per extra grid step, or
+  stop ("converged": the model sees nothing worth a step) when it does not exceed ``min_gain``
+  (``min_gain_rated`` while the ratings say "not yet").
+
+The stop reasons are those of :data:`gaitloop.core.protocol.STOP_REASONS`.
 
 Confidence: every ensemble member decides on the same candidates; ``confidence`` is the share of
 members that propose the same setting and direction (or also stop), ``unsure`` when it is below
-``unsure_below``.
+``unsure_below``. An unsure proposal is still a step (flagged), for the clinician to judge.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ import numpy as np
 from ..recommendation import Recommendation, StepContext
 from ..reward import RewardModel
 from ..settings import N_SETTINGS, SETTING_KEYS, as_array, denormalise, normalise
-from .adapt import subject_offsets, visited
+from .adapt import subject_offsets, visited, walks_without_improvement
 from .bundle import ForwardBundle, TrainedLike
 from .config import ForwardConfig
 from .ipg import IpgModel
@@ -70,6 +74,7 @@ class Estimate:
         cands: the feasible candidate moves.
         rated: (settings (7,), ratings (4,)) of every rated visit of the trial.
         body: the subject's (height m, mass kg), or None.
+        stale: rated walks in a row without a new best ratings sum (patience).
     """
 
     ctx: StepContext
@@ -79,6 +84,7 @@ class Estimate:
     cands: list[Candidate]
     rated: list[tuple[np.ndarray, np.ndarray]]
     body: tuple[float, float] | None
+    stale: int
 
 
 @dataclass(frozen=True)
@@ -125,10 +131,10 @@ class ForwardRecommender:
         """The candidates and what the trial's ratings say (see module docstring)."""
         ctx = replace(ctx, locked=frozenset(ctx.locked))
         done = None if ctx.ratings is None else np.asarray(ctx.ratings) >= 3
-        seen = visited(ctx) if done is not None else []
         x48 = self.model.scale(np.asarray(ctx.features, dtype=float)).reshape(-1)
-        return Estimate(ctx, x48, as_array(ctx.settings), done, candidates(ctx, self.config, seen),
-                        rated_visits(ctx), subject_body(ctx))
+        return Estimate(ctx, x48, as_array(ctx.settings), done,
+                        candidates(ctx, self.config, visited(ctx)), rated_visits(ctx),
+                        subject_body(ctx), walks_without_improvement(ctx))
 
     def score(self, est: Estimate, parts: _Parts) -> Scored:
         """One model's corrected rewards, candidate gains and step towards its IPG estimate."""
@@ -150,10 +156,12 @@ class ForwardRecommender:
         return Scored(r_now + offset, g, target_step(ipg, est.current, cfg, est.cands))
 
     def decide(self, est: Estimate, sc: Scored) -> tuple[Candidate | None, str]:
-        """(the chosen move or None, reason: "step", "converged" or "blocked")."""
+        """(the chosen move or None, reason: "step" or a stop reason, module docstring)."""
         cfg = self.config
         if est.done is not None and bool(np.all(est.done)):
-            return None, "converged"
+            return None, "rated_physiological"
+        if cfg.patience is not None and est.stale >= cfg.patience:
+            return None, "no_improvement"
         if sc.aim is not None:
             return sc.aim, "step"
         rstar = boundary(self.levels)
