@@ -12,6 +12,9 @@ control, strategies         eq. (6) + selection: recommend, Recommendation, Step
                             Recommender, choose_step, step_recommendation; paper / mean_reversion /
                             random strategies
 dataset, model              Dataset; Hyperparameters, TrainedModel, train_model
+hyperparameters, fitting    Hyperparameters; the reward fits shared by model, crossval and forward
+forward/                    the shipped strategy: forward model, IPG estimate and posterior,
+                            ForwardConfig, ForwardBundle, train_forward, ForwardRecommender
 evaluation, crossval        Tables III–V, cross_validate
 trials                      Table VII: TrialRecord, StepRecord, table7
 synthetic                   a small synthetic study for tests, benchmarks and examples
