@@ -41,11 +41,14 @@ class Recommendation:
             reward model).
         strategy: the strategy's name.
         model_version: version of the trained model used, if any.
-        reason: "step", "converged" or "blocked".
+        reason: "step", or why the strategy stops: a key of
+            :data:`gaitloop.core.protocol.STOP_REASONS` ("converged", "blocked", and for
+            ``forward`` also "rated_physiological" and "no_improvement").
         confidence: share of ensemble members agreeing with this setting and direction (or
             with stopping), 0..1; None when the strategy has no ensemble.
-        unsure: True when ``confidence`` is below the strategy's threshold (shown to the
-            clinician as "unsure"); None without an ensemble.
+        unsure: True when ``confidence`` is below the strategy's threshold: still a step, shown
+            to the clinician as a question rather than a confident step; None without an
+            ensemble.
     """
 
     setting: str | None
