@@ -26,6 +26,14 @@ def _audited_responses(server, trial_id: int) -> int:  # type: ignore[no-untyped
                          "AND s.trial_id = :t", t=trial_id)[0][0]
 
 
+def _rate_with_keys(page, keys: str) -> None:  # type: ignore[no-untyped-def]
+    """Rate the current step with the keyboard pads and save."""
+    page.locator("body").click(position={"x": 5, "y": 300})
+    for key in keys:
+        page.keyboard.press(key)
+    page.get_by_role("button", name="Save ratings").click()
+
+
 def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page) -> None:  # type: ignore[no-untyped-def]
     sign_in(page, app_server, "clinician")
     expect(page.get_by_role("heading", name="Start a live trial")).to_be_visible()
@@ -37,6 +45,10 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
     page.wait_for_url(re.compile(r"#/trial/\d+$"))
     trial_id = int(page.url.rsplit("/", 1)[1])
 
+    # the default strategy (forward) recommends once the walk is rated: rate step 0 with the
+    # keyboard pads while it walks (2+2+3+2 = 9, a point on the timeline)
+    _rate_with_keys(page, "2wdx")
+    expect(page.locator('.tl-point[data-step="0"]')).to_have_attribute("data-sum", "9")
     # the recommendation is pushed (no reload) and marked in the settings table
     rec = page.get_by_test_id("rec-text")
     expect(rec).to_have_text(re.compile(r"^\S.* → .*|^Stop: .+$"),
@@ -73,12 +85,6 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
     assert rows[0][1] == "agree"
     expect(page.locator('.tl-answer[data-step="0"][data-answer="agree"]')).to_have_count(1)
 
-    # rate the gait of step 0 with the keyboard pads: a point on the timeline at 2+2+3+2 = 9
-    page.locator("body").click(position={"x": 5, "y": 300})
-    for key in "2wdx":
-        page.keyboard.press(key)
-    page.get_by_role("button", name="Save ratings").click()
-    expect(page.locator('.tl-point[data-step="0"]')).to_have_attribute("data-sum", "9")
     screenshot(page, "clinician-recommendation")
 
     stop = rec.inner_text().startswith("Stop")
@@ -86,6 +92,10 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
         page.locator("#apply-rec").click()
         expect(page.get_by_role("heading", name="Recommendation (step 1)")).to_be_visible()
         expect(page.locator('.tl-change[data-step="0"]')).to_have_text(re.compile(r"^s\d[↑↓]"))
+        # not rated yet: once measured, the card says it waits for this walk's ratings
+        expect(page.get_by_test_id("awaiting-ratings")).to_be_visible(timeout=REC_TIMEOUT)
+        screenshot(page, "clinician-awaiting-ratings")
+        _rate_with_keys(page, "2wdx")
         expect(page.get_by_test_id("rec-text")).to_be_visible(timeout=REC_TIMEOUT)
         step = 1
     else:
@@ -155,12 +165,14 @@ def test_a_trial_fetched_late_does_not_undo_what_the_stream_delivered(app_server
 
 
 def test_a_stop_says_why_the_strategy_stopped(app_server, page) -> None:  # type: ignore[no-untyped-def]
-    """The card's stop text follows ``Recommendation.reason`` (core.control): only a converged
-    stop claims a physiological gait."""
+    """The card's stop text is the stop reason's words from /meta (core.protocol.STOP_REASONS):
+    only a converged stop claims a physiological gait."""
+    from gaitloop.core.protocol import STOP_REASONS
+
     sign_in(page, app_server, "clinician")
     shown = page.evaluate("""async () => {""" + MOUNT_REC_CARD + """
       const out = {};
-      for (const reason of ['converged', 'blocked', 'unsure', undefined]) {
+      for (const reason of ['converged', 'rated_physiological', 'no_improvement', 'blocked', undefined]) {
         const rec = { stop: true, setting: null, reason, strategy: 'forward', model_version: 1,
                       predicted_rewards: { HS: 0.1, MS: 0.2, TO: 0.3, MSW: 0.4 } };
         card.update({ state: 'running', current_settings: {}, subject: {},
@@ -172,8 +184,46 @@ def test_a_stop_says_why_the_strategy_stopped(app_server, page) -> None:  # type
       return out;
     }""")
     assert shown == {
-        "converged": ["Stop: physiological gait reached", "converged"],
-        "blocked": ["Stop: no allowed change left", "blocked"],
-        "unsure": ["Stop: the models disagree", "unsure"],
-        "undefined": ["Stop: physiological gait reached", "converged"],  # records before `reason`
+        **{code: [words[0], code] for code, words in STOP_REASONS.items()},
+        "undefined": [STOP_REASONS["converged"][0], "converged"],  # records before `reason`
     }
+    assert shown["no_improvement"][0] == "Stop: no further improvement expected"
+
+
+def test_unsure_is_a_question_and_a_wait_for_ratings_is_said(app_server, page) -> None:  # type: ignore[no-untyped-def]
+    """A proposal the ensemble does not back reads as a question; a measured walk whose strategy
+    waits for the ratings says so and offers, after a confirming second click, to ask without."""
+    sign_in(page, app_server, "clinician")
+    shown = page.evaluate("""async () => {""" + MOUNT_REC_CARD.replace(
+        "onPhysiological: noop", "onPhysiological: noop, onRecommendUnrated: (i) => { asked.push(i); }").replace(
+        "const noop", "const asked = []; const noop") + """
+      const rec = (unsure) => ({ stop: false, setting: 'knee_rom', direction: 1, from: 41, to: 44,
+        strategy: 'forward', model_version: 1, confidence: unsure ? 0.38 : 0.88, unsure,
+        with_ratings: unsure ? false : true, predicted_rewards: { HS: 0.1, MS: 0.2, TO: 0.3, MSW: 0.4 } });
+      const out = {};
+      for (const unsure of [true, false]) {
+        card.update({ state: 'running', current_settings: {}, subject: {}, strategy: 'forward',
+                      steps: [{ index: 2, measured: true, recommendation: rec(unsure) }] }, {});
+        out[String(unsure)] = {
+          text: card.el.querySelector('[data-testid="rec-text"]').textContent,
+          confidence: card.el.querySelector('[data-testid="rec-confidence"]').textContent,
+          unrated: Boolean(card.el.querySelector('[data-testid="rec-unrated"]')) };
+      }
+      card.update({ state: 'running', current_settings: {}, subject: {}, strategy: 'forward',
+                    steps: [{ index: 4, measured: true, recommendation: null }] }, {});
+      out.waiting = card.el.querySelector('[data-testid="awaiting-ratings"]').textContent;
+      const ask = card.el.querySelector('[data-testid="recommend-unrated"]');
+      ask.click();
+      out.afterOne = [...asked];
+      ask.click();
+      out.afterTwo = [...asked];
+      card.el.remove();
+      return out;
+    }""")
+    assert shown["true"]["text"] == "Try Knee ROM 41° → 44°?"
+    assert "A question, not a step: only 38 % of the ensemble agree" in shown["true"]["confidence"]
+    assert shown["true"]["unrated"] is True
+    assert shown["false"] == {"text": "Knee ROM 41° → 44°", "confidence": "88 % of the ensemble agree",
+                              "unrated": False}
+    assert "Waiting for this walk's ratings" in shown["waiting"]
+    assert shown["afterOne"] == [] and shown["afterTwo"] == [4]  # the second click confirms

@@ -20,7 +20,7 @@ REC_TIMEOUT = 90_000
 
 def test_clinician_starts_a_forward_trial_and_sees_its_agreement(app_server, page) -> None:  # type: ignore[no-untyped-def]
     sign_in(page, app_server, "clinician")
-    page.get_by_label("Strategy").select_option(label="forward sensitivity (experimental)")
+    page.get_by_label("Strategy").select_option(label="forward sensitivity (recommended)")
     page.get_by_label("Scenario").select_option("1")
     page.get_by_label("Speed (virtual device)").select_option("200")
     page.get_by_role("button", name="Start trial").click()
@@ -28,7 +28,19 @@ def test_clinician_starts_a_forward_trial_and_sees_its_agreement(app_server, pag
     trial_id = int(page.url.rsplit("/", 1)[1])
     assert query(app_server, "SELECT strategy FROM trials WHERE id = :t", t=trial_id)[0][0] == "forward"
     body = page.get_by_test_id("rec-body")
+    # nobody rates this walk: the card says the strategy waits, and the clinician asks without
+    # the ratings (a second click confirms); the recommendation then says so
+    expect(body.get_by_test_id("awaiting-ratings")).to_be_visible(timeout=REC_TIMEOUT)
+    ask = body.get_by_test_id("recommend-unrated")
+    ask.click()
+    expect(ask).to_have_text("Confirm: recommend without the ratings")
+    ask.click()
     expect(body.get_by_test_id("rec-text")).to_be_visible(timeout=REC_TIMEOUT)
+    expect(body.get_by_test_id("rec-unrated")).to_have_text(
+        "Made without this walk's ratings (asked by the clinician).")
+    assert query(app_server, "SELECT count(*) FROM audit WHERE action = 'trial.recommend_unrated'"
+                 " AND entity_id IN (SELECT CAST(id AS TEXT) FROM trial_steps WHERE trial_id = :t)",
+                 t=trial_id)[0][0] == 1
     expect(body).to_contain_text("forward · model v")
     expect(body.get_by_test_id("rec-confidence")).to_contain_text("of the ensemble agree")
     finish = page.get_by_role("button", name="Finish trial")
@@ -42,7 +54,9 @@ def test_a_version_without_the_forward_model_is_explained(app_server, page) -> N
     page.route(re.compile(r".*/api/v1/trials$"), lambda route: route.fulfill(
         status=422, content_type="application/json",
         body=json.dumps({"error": {"code": "invalid", "field": "strategy",
-                                   "message": "this model version has no forward model (issue 9)"}}))
+                                   "message": "model version 1 has no forward model: choose the "
+                                              "paper strategy, or train a version with the "
+                                              "forward strategy"}}))
         if route.request.method == "POST" else route.continue_())
     page.get_by_label("Strategy").select_option("forward")
     page.get_by_role("button", name="Start trial").click()
@@ -66,6 +80,9 @@ def test_retrain_can_fit_the_forward_strategy(app_server, page) -> None:  # type
     page.route(re.compile(r".*/api/v1/models$"), capture)
     box = page.get_by_label("Also fit the forward strategy (experimental; training takes longer)")
     expect(box).not_to_be_checked()
+    strategy = page.locator("#hp-strategy")
+    expect(strategy).to_have_value("forward")  # /meta's default strategy, selected
+    strategy.select_option("paper")
     page.get_by_role("button", name="Retrain model").click()
     expect(page.get_by_role("form", name="Retrain").get_by_role("alert")).to_contain_text("not in this test")
     box.check()

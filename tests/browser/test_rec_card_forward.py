@@ -52,10 +52,12 @@ def test_forward_card_shows_steps_and_how_sure_the_ensemble_is(app_server, page)
     assert shown[0]["apply"] == "Apply Treadmill speed 2.4 km/h"
     assert shown[1]["dir"] == "▼ decrease by one step (s3↓)"
     assert shown[1]["unsure"] == "true"
-    assert shown[1]["conf"] == "? Unsure: only 0 % of the ensemble agree. Judge it yourself."
+    assert shown[1]["conf"] == ("? A question, not a step: only 0 % of the ensemble agree. Judge it "
+                                "yourself — apply it, answer ?, or apply a different change.")
+    assert "Try Knee ROM 62° → 59°?" in shown[1]["text"]
     assert shown[2]["dir"] == "▲ increase by one step (s3↑)"
     assert shown[2]["conf"] is None  # the paper's law has no ensemble
     # ... and nothing stands in for the missing line (the DOM printed "null" there)
     assert "null" not in shown[2]["text"] and "null" not in shown[4]["text"]
     assert shown[3]["dir"] is None and shown[3]["unsure"] == "true"  # a stop the ensemble doubts
-    assert shown[3]["conf"] == "? Unsure: only 25 % of the ensemble agree. Judge it yourself."
+    assert shown[3]["conf"] == "? Unsure: only 25 % of the ensemble agree to stop. Judge it yourself."

@@ -1,8 +1,8 @@
 """End to end on a real server: a clinician runs an accelerated virtual trial.
 
-login → start a trial (virtual device, scenario 1, 200× real time) → a pushed ``recommendation``
-event → ✓ agree (retried: logged once) → apply → the next measurement → … → stop or a cap →
-ratings, physiological, finish; everything persisted, the trial's Table VII line computable from
+login → start a trial (virtual device, scenario 1, 200× real time, the default strategy) → the
+walk's ratings → a pushed ``recommendation`` event → ✓ agree (retried: logged once) → apply → the
+next measurement → … → stop or a cap → physiological, finish; everything persisted, the trial's Table VII line computable from
 the database; reconnecting with Last-Event-ID replays exactly what was missed.
 """
 
@@ -38,6 +38,10 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
     seen_ids: list[int] = []
     stopped = False
     for step in range(4):
+        # the default strategy (forward) reads the walk's ratings: rate while it walks
+        rated = clin.post(f"{API}/trials/{tid}/steps/{step}/ratings",
+                          json={"HS": 2, "MS": 2, "TO": 3, "MSW": 2})
+        assert rated.status_code == 200 and rated.json()["ratings_sum"] == 9
         evs = collect_until(clin, events_url, {"recommendation", "stop"}, timeout_s=60,
                             last_event_id=last_id)
         seen_ids += [int(e.id) for e in evs if e.id is not None and e.event != "state"]
@@ -45,16 +49,14 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
         last_id = rec_ev.id
         rec = rec_ev.data["recommendation"]
         assert rec_ev.data["step"] == step
-        assert rec["strategy"] == "paper" and rec["model_version"] == 1
+        assert rec["strategy"] == "forward" and rec["model_version"] == 1
+        assert rec["with_ratings"] is True
         # ✓, sent twice with the same client id (a retry after a lost answer): logged once
         body = {"answer": "agree", "client_id": f"c-{tid}-{step}", "reason": "as expected"}
         first = clin.post(f"{API}/trials/{tid}/steps/{step}/response", json=body)
         again = clin.post(f"{API}/trials/{tid}/steps/{step}/response", json=body)
         assert (first.status_code, again.status_code) == (201, 200)
         assert again.json()["duplicate"] is True
-        rated = clin.post(f"{API}/trials/{tid}/steps/{step}/ratings",
-                          json={"HS": 2, "MS": 2, "TO": 3, "MSW": 2})
-        assert rated.status_code == 200 and rated.json()["ratings_sum"] == 9
         if rec["stop"]:
             stopped = True
             break
@@ -64,11 +66,10 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
         assert state["current_settings"][rec["setting"]] == rec["proposed"][rec["setting"]]
         applied += 1
     if not stopped:
-        # The device walks on, so the last applied change is measured too; wait for it, so that
-        # what follows does not depend on how the finish races that measurement. Which path a
-        # trial takes depends on when each change reaches the walking device (wall time).
-        evs = collect_until(clin, events_url, {"recommendation", "stop"}, timeout_s=60,
-                            last_event_id=last_id)
+        # The device walks on, so the last applied change is measured too (unrated: the
+        # strategy waits for its ratings); wait for it, so that what follows does not depend on
+        # how the finish races that measurement.
+        evs = collect_until(clin, events_url, {"measured"}, timeout_s=60, last_event_id=last_id)
         assert evs[-1].data["step"] == applied
         seen_ids += [int(e.id) for e in evs if e.id is not None]
     # no event id twice, in increasing order
@@ -85,7 +86,7 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
     while True:  # a recording is stored after its recommendation went out (its own thread)
         with engine.connect() as conn:
             steps = conn.execute(sa.text(
-                "SELECT idx, response, ratings_sum, applied_settings IS NOT NULL, recommendation "
+                "SELECT idx, response, ratings_sum, applied_settings IS NOT NULL, measured_features "
                 "IS NOT NULL, condition_id, model_id FROM (SELECT \"index\" AS idx, * FROM "
                 "trial_steps WHERE trial_id = :t) ORDER BY idx"), {"t": tid}).all()
             recs = conn.execute(sa.text(
@@ -116,7 +117,7 @@ def test_clinician_runs_a_virtual_trial(seeded_server: LiveServer) -> None:
 def test_reconnect_replays_exactly_what_was_missed(seeded_server: LiveServer) -> None:
     clin = _login(seeded_server, "clinician")
     tid = clin.post(f"{API}/trials", json={"subject_id": 2, "device": "virtual", "scenario": 7,
-                                          "speedup": 200}).json()["id"]
+                                          "speedup": 200, "strategy": "paper"}).json()["id"]
     url = f"{API}/trials/{tid}/events"
     first = collect_until(clin, url, {"recommendation", "stop"}, timeout_s=60,
                           last_event_id=FROM_START)
@@ -154,7 +155,7 @@ def test_roles_and_bad_input(seeded_server: LiveServer) -> None:
 def test_measurement_events_carry_plot_data_and_progress(seeded_server: LiveServer) -> None:
     clin = _login(seeded_server, "clinician")
     tid = clin.post(f"{API}/trials", json={"subject_id": 1, "device": "virtual", "scenario": 3,
-                                          "speedup": 20}).json()["id"]
+                                          "speedup": 20, "strategy": "paper"}).json()["id"]
     evs = collect_until(clin, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
                         timeout_s=60, skip=set(), last_event_id=FROM_START)
     plots = [e for e in evs if e.event == "measurement"]
@@ -186,7 +187,7 @@ def test_random_strategy_recommendation_is_stored(seeded_server: LiveServer) -> 
 
 
 def test_forward_strategy_trained_through_the_api_drives_a_trial(seeded_server: LiveServer) -> None:
-    """A researcher trains a version with the forward strategy (issue 9) as a job; a clinician
+    """A researcher trains a version with the forward strategy as a job; a clinician
     runs a trial with it and gets recommendations carrying the ensemble's confidence."""
     import time
 
@@ -204,14 +205,26 @@ def test_forward_strategy_trained_through_the_api_drives_a_trial(seeded_server: 
     tid = clin.post(f"{API}/trials", json={"subject_id": 1, "device": "virtual", "scenario": 1,
                                           "speedup": 200, "strategy": "forward",
                                           "model_id": model_id}).json()["id"]
-    evs = collect_until(clin, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
-                        timeout_s=60, last_event_id=FROM_START)
+    url = f"{API}/trials/{tid}/events"
+    # nobody rates: the strategy waits, and says so ...
+    evs = collect_until(clin, url, {"measured", "recommendation", "stop"}, timeout_s=60,
+                        last_event_id=FROM_START)
+    assert evs[-1].event == "measured" and evs[-1].data == {"step": 0, "awaiting": "ratings"}
+    assert clin.get(f"{API}/trials/{tid}").json()["phase"] == "awaiting_ratings"
+    # ... until the clinician asks without the ratings (refused before the walk was measured,
+    # and for a strategy that does not wait)
+    asked = clin.post(f"{API}/trials/{tid}/steps/0/recommend")
+    assert asked.status_code == 202, asked.text
+    evs = collect_until(clin, url, {"recommendation", "stop"}, timeout_s=60,
+                        last_event_id=evs[-1].id)
     rec = evs[-1].data["recommendation"]
-    assert rec["strategy"] == "forward"
+    assert rec["strategy"] == "forward" and rec["with_ratings"] is False
     assert 0.0 <= rec["confidence"] <= 1.0 and isinstance(rec["unsure"], bool)
+    again = clin.post(f"{API}/trials/{tid}/steps/0/recommend")
+    assert again.status_code == 409 and again.json()["error"]["code"] == "already_recommended"
     clin.post(f"{API}/trials/{tid}/finish")
     # a version trained without it refuses the forward strategy clearly
-    plain = res.post(f"{API}/models", json={}).json()["id"]
+    plain = res.post(f"{API}/models", json={"strategy": "paper"}).json()["id"]
     while (state := res.get(f"{API}/jobs/{plain}").json())["status"] not in ("succeeded",
                                                                              "failed"):
         assert time.monotonic() < deadline + 120

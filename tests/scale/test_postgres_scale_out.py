@@ -127,8 +127,14 @@ def test_trial_events_cross_app_processes(cluster) -> None:
     on_a = _login(cluster["a"], "clinician")
     tid = on_b.post(f"{API}/trials", json={"subject_id": 1, "device": "virtual", "scenario": 2,
                                           "speedup": 200}).json()["id"]
+    # the walk is measured on B (its device); its ratings arrive through A, and whichever comes
+    # second asks the default strategy (it reads the ratings), in either process
+    rated = on_a.post(f"{API}/trials/{tid}/steps/0/ratings",
+                      json={"HS": 2, "MS": 3, "TO": 2, "MSW": 2})
+    assert rated.status_code == 200, rated.text
     evs = collect_until(on_a, f"{API}/trials/{tid}/events", {"recommendation", "stop"},
                         timeout_s=60, last_event_id=FROM_START)
+    assert evs[-1].data["recommendation"]["with_ratings"] is True
     assert evs[-1].data["step"] == 0
     # a response through A is seen by a client of B
     on_a.post(f"{API}/trials/{tid}/steps/0/response",

@@ -1,28 +1,31 @@
-// The pushed recommendation: "Knee ROM 45° → 48° ▲ increase" (or "Stop: physiological gait
-// reached"), predicted rewards per phase, ✓ / ✗ / ? with an optional reason, apply, apply a
-// different change, and the therapist's "physiological gait reached".
+// The pushed recommendation: "Knee ROM 45° → 48° ▲ increase" (or "Stop: all four phases rated
+// 3"), predicted rewards per phase, ✓ / ✗ / ? with an optional reason, apply, apply a different
+// change, and the therapist's "physiological gait reached". A proposal the strategy's ensemble
+// does not back is shown as a question ("Try …?"), not as a confident step. While a strategy
+// that reads the walk's ratings waits for them, the card says so and offers to ask without.
 
 import { clear, h } from "../dom.js";
-import { arrow, fmtValue, specOf } from "../meta.js";
+import { arrow, fmtValue, specOf, stopReason } from "../meta.js";
 import { settingsEditor } from "./settings-editor.js";
 import { ANSWER } from "./timeline.js";
-
-// Why the strategy stopped (Recommendation.reason in gaitloop.core.control) → what the clinician reads.
-const STOP_TEXT = {
-  converged: ["Stop: physiological gait reached", "The algorithm predicts no further improvement. Confirm with ✓, or apply a different change."],
-  blocked: ["Stop: no allowed change left", "The change the model wants is outside the device range, the subject's safety bounds or a locked setting. Check the bounds, or apply a different change."],
-  unsure: ["Stop: the models disagree", "No change has enough agreement among the ensemble members to be proposed. Choose a change yourself, or rate the gait again."],
-};
 
 // How sure the strategy is (Recommendation.confidence / .unsure; only strategies with an
 // ensemble, e.g. `forward`, send them): the share of ensemble members that chose the same.
 function confidenceLine(rec) {
   if (rec.confidence === null || rec.confidence === undefined) return null;
   const pct = `${Math.round(Number(rec.confidence) * 100)} %`;
+  const doubt = rec.stop ? `Unsure: only ${pct} of the ensemble agree to stop. Judge it yourself.`
+    : `A question, not a step: only ${pct} of the ensemble agree. Judge it yourself — apply it, answer ?, or apply a different change.`;
   return rec.unsure
     ? h("p.rec-confidence.rec-unsure", { "data-testid": "rec-confidence", dataset: { unsure: "true" } },
-      h("span", { "aria-hidden": "true" }, "? "), `Unsure: only ${pct} of the ensemble agree. Judge it yourself.`)
+      h("span", { "aria-hidden": "true" }, "? "), doubt)
     : h("p.rec-confidence", { "data-testid": "rec-confidence", dataset: { unsure: "false" } }, `${pct} of the ensemble agree`);
+}
+
+// Whether the recommendation saw the current walk's ratings (strategies that read them).
+function ratingsLine(rec) {
+  if (rec.with_ratings !== false) return null;
+  return h("p.small.rec-unrated", { "data-testid": "rec-unrated" }, "Made without this walk's ratings (asked by the clinician).");
 }
 
 export function recCard(meta, handlers) {
@@ -43,6 +46,7 @@ export function recCard(meta, handlers) {
   const controls = h("div.rec-controls", answers, reason, answerNote, h("div.rec-actions", applyBtn, otherBtn, physBtn), other);
   const el = h("section.card.rec-card", { "aria-labelledby": "rec-title" }, title, body, controls);
   let current = { index: -1 };
+  let unratedArmed = false;
   let editor = null;
   let trialRef = null;
 
@@ -89,6 +93,26 @@ export function recCard(meta, handlers) {
         h("p", `Therapist: physiological at step ${o.therapist_physiological_step ?? "–"} · algorithm stop at step ${o.algorithm_stop_step ?? "–"}`));
       return;
     }
+    if (!rec && step.measured) {
+      applyBtn.disabled = true;
+      applyBtn.textContent = "Apply";
+      const ask = h("button", { type: "button", "data-testid": "recommend-unrated", onclick: () => {
+        if (!unratedArmed) { // a second click confirms: everybody on the trial then gets it
+          unratedArmed = true;
+          ask.textContent = "Confirm: recommend without the ratings";
+          setTimeout(() => { unratedArmed = false; ask.textContent = "Recommend without ratings…"; }, 5000);
+          return;
+        }
+        unratedArmed = false;
+        ask.disabled = true;
+        handlers.onRecommendUnrated(step.index);
+      } }, "Recommend without ratings…");
+      body.replaceChildren(h("div.measuring", { "data-testid": "awaiting-ratings" }, h("span.dot", { "aria-hidden": "true" }),
+        h("div", h("strong", "Measured. Waiting for this walk's ratings…"),
+          h("p.small.muted", `The ${trial.strategy} strategy uses the therapist's ratings of the walk it recommends for, as it was tested. The recommendation appears as soon as the four phases are rated.`),
+          h("p.small.muted", "No therapist rating? Ask without the ratings; the recommendation then says so."), ask)));
+      return;
+    }
     if (!rec) {
       applyBtn.disabled = true;
       applyBtn.textContent = "Apply";
@@ -103,9 +127,9 @@ export function recCard(meta, handlers) {
     if (rec.stop || !rec.setting) {
       applyBtn.disabled = true;
       applyBtn.textContent = "Nothing to apply";
-      const [title, detail] = STOP_TEXT[rec.reason] || STOP_TEXT.converged;
-      clear(body, h("p.rec-stop", { "data-testid": "rec-text", dataset: { reason: rec.reason || "converged" } }, title),
-        h("p.muted", detail), confidenceLine(rec), rewards,
+      const why = stopReason(meta, rec.reason);
+      clear(body, h("p.rec-stop", { "data-testid": "rec-text", dataset: { reason: why.code } }, why.headline),
+        h("p.muted", `${why.explanation} Confirm with ✓, or apply a different change.`), confidenceLine(rec), ratingsLine(rec), rewards,
         h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
       return;
     }
@@ -113,17 +137,18 @@ export function recCard(meta, handlers) {
     const from = rec.from ?? rec.current?.[rec.setting];
     const to = rec.to ?? rec.proposed?.[rec.setting];
     const up = rec.direction > 0;
-    // the forward strategy may move 1–3 grid steps at once (docs/recommender.md)
+    // the forward strategy may move 1–2 grid steps at once (BWS 2–3), docs/recommender.md
     const steps = spec.step ? Math.max(1, Math.round(Math.abs(Number(to) - Number(from)) / spec.step)) : 1;
     const applied = step.applied_settings !== null && step.applied_settings !== undefined;
     applyBtn.disabled = applied;
     applyBtn.textContent = applied ? "Applied" : `Apply ${spec.label} ${fmtValue(spec, to)}`;
     // clear() skips the null confidence line of strategies without an ensemble (the DOM's own
     // replaceChildren would print "null")
+    const text = `${spec.label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`;
     clear(body,
-      h("p.rec-main", { "data-testid": "rec-text" }, `${spec.label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`),
+      h("p.rec-main", { "data-testid": "rec-text", dataset: { question: String(Boolean(rec.unsure)) } }, rec.unsure ? `Try ${text}?` : text),
       h("p.rec-dir", `${arrow(rec.direction)} ${up ? "increase" : "decrease"} by ${steps === 1 ? "one step" : `${steps} steps`} (${spec.symbol}${up ? "↑" : "↓"})`),
-      confidenceLine(rec), rewards, h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
+      confidenceLine(rec), ratingsLine(rec), rewards, h("p.small.muted", `${rec.strategy} · model v${rec.model_version ?? "?"}`));
   }
   return { el, update };
 }

@@ -4,7 +4,7 @@
 
 import { api, describe, request, sendReliably } from "../api.js";
 import { clear, field, h, stateBlock, uuid } from "../dom.js";
-import { fmtTime } from "../meta.js";
+import { fmtTime, liveStrategies } from "../meta.js";
 import { CONNECTION, LiveStream } from "../events.js";
 import { busy, connectionBanner, toast, toastError } from "../ui.js";
 import { padsHelp, ratingPads } from "../components/pads.js";
@@ -14,9 +14,6 @@ import { settingsEditor } from "../components/settings-editor.js";
 import { settingsTable } from "../components/settings-table.js";
 import { subjectForm } from "../components/subject-form.js";
 import { timeline } from "../components/timeline.js";
-
-const TRIAL_EVENTS = ["state", "trial_started", "recommendation", "stop", "response_logged", "settings_applied",
-  "ratings_logged", "physiological", "trial_finished", "measurement_failed", "recording_failed", "measurement", "device_settings"];
 
 export async function mount(root, ctx, params) {
   if (params[0]) return mountTrial(root, ctx, Number(params[0]));
@@ -66,9 +63,8 @@ async function mountStart(root, ctx) {
     const speedup = h("select", { id: "trial-speedup", name: "speedup" },
       [[1, "real time"], [10, "10× faster"], [100, "100× faster"], [200, "200× faster"]].map(([v, t]) => h("option", { value: v }, t)));
     const strategy = h("select", { id: "trial-strategy", name: "strategy" },
-      h("option", { value: "" }, "model default"), h("option", { value: "paper" }, "paper method"),
-      h("option", { value: "forward" }, "forward sensitivity (experimental)"),
-      h("option", { value: "mean_reversion" }, "baseline: mean reversion"), h("option", { value: "random" }, "baseline: random"));
+      h("option", { value: "" }, "the model version's default"),
+      liveStrategies(meta).map((st) => h("option", { value: st.name }, st.default ? `${st.label} (recommended)` : st.label)));
     const rule = h("p.small.muted");
     const current = () => subjects.find((s) => s.id === Number(subject.value));
     let editor = settingsEditor(meta, current()?.physiological_settings || {}, { idPrefix: "init" });
@@ -153,7 +149,7 @@ async function mountTrial(root, ctx, trialId) {
     h("a.button", { href: "#/trial" }, "All trials"));
 
   const settings = settingsTable(meta);
-  const card = recCard(meta, { onAnswer: answer, onApply: (i) => apply(i, null), onApplyOther: (i, s) => apply(i, s), onPhysiological: physiological });
+  const card = recCard(meta, { onAnswer: answer, onApply: (i) => apply(i, null), onApplyOther: (i, s) => apply(i, s), onPhysiological: physiological, onRecommendUnrated: recommendUnrated });
   const rateTitle = h("h2", { id: "rate-title" }, "Rate now");
   const rateNote = h("p.small.muted", { "aria-live": "polite" });
   const saveRatings = h("button.primary.big", { type: "button", disabled: true, onclick: () => rate() }, "Save ratings");
@@ -205,6 +201,9 @@ async function mountTrial(root, ctx, trialId) {
     if (kind === "measurement") return plot.push(d);
     if (kind === "state") {
       trial = d;
+    } else if (kind === "measured") {
+      const s = stepAt(d.step);
+      if (s) s.measured = true;
     } else if (kind === "recommendation" || kind === "stop") {
       const s = stepAt(d.step);
       if (s) Object.assign(s, { recommendation: d.recommendation, algorithm_stop: Boolean(d.recommendation?.stop) });
@@ -215,7 +214,7 @@ async function mountTrial(root, ctx, trialId) {
       const s = stepAt(d.step);
       if (s) Object.assign(s, { applied_settings: d.settings, applied_change: { source: d.source, changes: d.changes } });
       if (!stepAt(d.next_step)) {
-        trial.steps.push({ index: d.next_step, recommendation: null, algorithm_stop: false, response: null, applied_settings: null, applied_change: null, ratings_sum: null, therapist_physiological: false });
+        trial.steps.push({ index: d.next_step, measured: false, recommendation: null, algorithm_stop: false, response: null, applied_settings: null, applied_change: null, ratings_sum: null, therapist_physiological: false });
       }
       trial.current_settings = d.settings;
     } else if (kind === "ratings_logged") {
@@ -249,7 +248,7 @@ async function mountTrial(root, ctx, trialId) {
     wasLost = lost || (wasLost && status !== CONNECTION.live);
   }
 
-  const stream = new LiveStream(`/trials/${trialId}/events`, TRIAL_EVENTS, onEvent, onStatus);
+  const stream = new LiveStream(`/trials/${trialId}/events`, meta.event_kinds.map((e) => e.kind), onEvent, onStatus);
   render();
 
   async function answer(index, ans, reason) {
@@ -312,6 +311,18 @@ async function mountTrial(root, ctx, trialId) {
     }
   }
 
+  // The strategy waits for the walk's ratings; without a therapist the clinician may ask
+  // without them (audited; the recommendation then says so). The first answer wins.
+  async function recommendUnrated(index) {
+    try {
+      await request("POST", `/trials/${trialId}/steps/${index}/recommend`);
+      toast("Asked: the recommendation follows without this walk's ratings", "ok");
+    } catch (err) {
+      if (err.code === "already_recommended") return;
+      toastError(err, "Not asked");
+    }
+  }
+
   async function physiological() {
     try {
       await request("POST", `/trials/${trialId}/physiological`);
@@ -365,6 +376,7 @@ export function newest(fresh, known) {
     if (!out.response && k.response) Object.assign(out, { response: k.response, response_reason: k.response_reason, response_by: k.response_by });
     if ((out.ratings_sum === null || out.ratings_sum === undefined) && k.ratings_sum !== null && k.ratings_sum !== undefined) out.ratings_sum = k.ratings_sum;
     if (!out.therapist_physiological && k.therapist_physiological) out.therapist_physiological = true;
+    if (!out.measured && k.measured) out.measured = true;
     if (!out.recommendation && k.recommendation) Object.assign(out, { recommendation: k.recommendation, algorithm_stop: k.algorithm_stop });
     if (!out.applied_settings && k.applied_settings) Object.assign(out, { applied_settings: k.applied_settings, applied_change: k.applied_change });
     return out;
