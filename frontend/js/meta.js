@@ -11,6 +11,30 @@ export async function loadMeta() {
 
 const UNIT_SUFFIX = { deg: "°", "km/h": " km/h", kg: " kg", "%": " %", cm: " cm", "-": "" };
 
+/** The strategies a live trial (or a model version) may run, the default first. */
+export function liveStrategies(meta) {
+  const live = (meta.strategies || []).filter((s) => s.live);
+  return [...live.filter((s) => s.default), ...live.filter((s) => !s.default)];
+}
+
+/** The words of a strategy name ("forward" → "forward sensitivity"); the name if unknown. */
+export function strategyLabel(meta, name) {
+  return (meta.strategies || []).find((s) => s.name === name)?.label || name;
+}
+
+/** {code, headline, explanation} of a stop reason; records from before reasons were stored
+ * stopped because the model predicted no further improvement ("converged"). */
+export function stopReason(meta, code) {
+  const reasons = meta.stop_reasons || [];
+  return reasons.find((r) => r.code === (code || "converged"))
+    || { code, headline: `Stop: ${code}`, explanation: "" };
+}
+
+/** The one-line meaning of a trial event kind, or "" when the server does not list it. */
+export function eventMeaning(meta, kind) {
+  return (meta.event_kinds || []).find((e) => e.kind === kind)?.meaning || "";
+}
+
 export function specOf(meta, key) {
   return meta.settings.find((s) => s.key === key) || meta.fixed_settings.find((s) => s.key === key);
 }

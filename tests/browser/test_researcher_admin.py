@@ -26,6 +26,7 @@ def test_researcher_retrains_and_sees_progress_reach_100(app_server, page) -> No
     audit(page, "researcher: models with details")
 
     page.get_by_label("Rating levels S").select_option("2")
+    page.locator("#hp-strategy").select_option("paper")  # the fast fit: no forward ensemble
     page.get_by_role("button", name="Retrain model").click()
     bar = page.get_by_test_id("job-progress")
     expect(bar).to_be_visible()

@@ -25,7 +25,7 @@ def test_evaluation_job_fills_tables_iii_to_v(app_server, page) -> None:  # type
     bar = page.get_by_test_id("job-progress")
     expect(bar).to_have_attribute("aria-valuenow", "100", timeout=150_000)
     expect(page.get_by_test_id("table-iii-2")).to_contain_text("Heel strike")
-    expect(page.get_by_test_id("table-iv")).to_contain_text("Knee range of motion")
+    expect(page.get_by_test_id("table-iv")).to_contain_text("Knee ROM")  # /meta's label
     expect(page.get_by_test_id("table-v-2")).to_contain_text("Overall accuracy")
     expect(page.get_by_test_id("eval-summary")).to_contain_text("2 random 80/20 splits")
     screenshot(page, "researcher-evaluation-results")

@@ -18,6 +18,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core.phases import PHASES
+from gaitloop.core.protocol import TRANSIENT_S
 from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, Rating, Recording, StudySession, Subject, User
@@ -30,7 +31,6 @@ from gaitloop.services.virtual_device import body_seed, virtual_body
 __all__ = ["DEMO_PREFIX", "seed_demo_study"]
 
 DEMO_PREFIX = "D"
-TRANSIENT_S = 15.0
 Progress = Callable[[float, str], None]
 
 

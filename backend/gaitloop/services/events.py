@@ -25,6 +25,7 @@ import threading
 import uuid
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Protocol
 
 from sqlalchemy import bindparam, func, insert, select, text
@@ -34,7 +35,12 @@ from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import Event
 
 __all__ = [
+    "EPHEMERAL_KINDS",
+    "EVENT_KINDS",
+    "JOB_EVENT_KINDS",
     "MODELS_STREAM",
+    "SESSION_EVENT_KINDS",
+    "TRIAL_EVENT_KINDS",
     "CallbackSubscription",
     "Ephemeral",
     "EventBus",
@@ -63,6 +69,44 @@ MODELS_STREAM = "models"
 PG_CHANNEL = "gaitloop_events"
 MAX_NOTIFY_BYTES = 7900  # PostgreSQL's NOTIFY payload limit is 8000 bytes
 _origin: tuple[int, str] = (0, "")
+
+TRIAL_EVENT_KINDS: MappingProxyType[str, str] = MappingProxyType({
+    "state": "The full trial state: the first event of a connection without Last-Event-ID.",
+    "trial_started": "The trial started with its initial settings.",
+    "measured": "The walk was measured; the recommendation follows once the walk is rated.",
+    "recommendation": "The strategy proposes one change of one setting.",
+    "stop": "The strategy stops; the recommendation's reason says why.",
+    "response_logged": "The clinician answered the recommendation (✓, ✗ or ?).",
+    "settings_applied": "New settings were applied; the next step's walk starts.",
+    "device_settings": "The robot reported the settings it runs.",
+    "ratings_logged": "The therapist's ratings of the walk were saved.",
+    "physiological": "The therapist marked the gait physiological.",
+    "trial_finished": "The trial ended (finished or aborted).",
+    "measurement_failed": "The walk's signals were unusable; the walk is measured again.",
+    "recording_failed": "A step's recording could not be stored.",
+    "measurement": "Live joint angles for the plots (not stored, not replayed).",
+})
+"""Every event kind of a trial stream (``trial:{id}``) → what it means, in one line."""
+
+JOB_EVENT_KINDS: MappingProxyType[str, str] = MappingProxyType({
+    "job_progress": "The job's state and progress changed.",
+    "model_ready": "The training job stored a new model version.",
+    "model_activated": "A model version became the active one.",
+})
+"""The event kinds of job streams (``job:{id}``) and the models stream → meaning."""
+
+SESSION_EVENT_KINDS: MappingProxyType[str, str] = MappingProxyType({
+    "measurement": TRIAL_EVENT_KINDS["measurement"],
+    "recording_stored": "A walk's recording was stored for its condition.",
+})
+"""The event kinds of a data-collection session's stream → meaning."""
+
+EVENT_KINDS: frozenset[str] = frozenset(TRIAL_EVENT_KINDS) | frozenset(JOB_EVENT_KINDS) | frozenset(
+    SESSION_EVENT_KINDS)
+"""Every kind any stream carries (what :func:`publish` and its siblings may be given)."""
+
+EPHEMERAL_KINDS: frozenset[str] = frozenset({"measurement"})
+"""Kinds sent over the bus only: no id, not replayed after a reconnect."""
 
 
 def origin() -> str:

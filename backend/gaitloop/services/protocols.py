@@ -1,8 +1,9 @@
 """The data-collection protocols, planned for one subject: the paper's Table VIII (default) and
-the optional multi_deviation design (issue 9).
+the optional multi_deviation design.
 
-Table VIII: the 32 sets (deviations from the initial physiological gait, IPG) are the simulator's table
-(``gaitloop.sim.protocols.TABLE_VIII``), so the virtual study and the clinic walk the same sets.
+Table VIII: the 32 sets (deviations from the initial physiological gait, IPG) are
+:data:`gaitloop.core.protocol.TABLE_VIII`, the table the simulator walks too, so the virtual study
+and the clinic walk the same sets.
 
 * **BWS ±15 % / ±30 %** is read as a percentage of the subject's **body weight** (kg), not of the
   IPG's BWS value. Body-weight support is prescribed clinically as % of body weight; and 15 % of
@@ -32,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
+from gaitloop.core.protocol import TABLE_VIII
 from gaitloop.core.protocol_designs import multi_deviation_design, multi_deviation_rng
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS, SettingSpec, setting
-from gaitloop.sim.protocols import TABLE_VIII
 
 __all__ = ["BWS_BASIS", "PROTOCOLS", "PlannedSet", "deviation_label", "plan_multi_deviation",
            "plan_protocol", "plan_table8"]

@@ -18,6 +18,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from gaitloop.core.protocol import OBSERVATION_LABELS
+
 from .physiology import (
     C_GRID,
     IDX,
@@ -243,8 +245,9 @@ def observe(subject: Subject, settings: np.ndarray) -> Observables:
     return Observables(values, float(np.exp(ln_rho)), mtc, float(load_ratio))
 
 
-# Table VI observations → (observable, sign) pairs: sign +1 means a positive value shows it,
-# −1 a negative one, 0 either.
+# Table VI observations (names and labels: gaitloop.core.protocol.OBSERVATION_LABELS) → the
+# simulator's (observable, sign) pairs: sign +1 means a positive value shows it, −1 a negative one,
+# 0 either.
 OBSERVATIONS: dict[str, tuple[tuple[str, int], ...]] = {
     "limited_clearance": (("clearance", 1), ("knee_peak", -1)),
     "short_steps": (("step", -1), ("hip_range", -1), ("speed", -1)),
@@ -257,6 +260,7 @@ OBSERVATIONS: dict[str, tuple[tuple[str, int], ...]] = {
     "foot_slipping": (("slipping", 1),),
     "knee_buckling": (("buckling", 1), ("knee_hs", 1)),
 }
+assert set(OBSERVATIONS) == set(OBSERVATION_LABELS)
 
 
 def observation_strengths(obs: Observables) -> dict[str, float]:

@@ -1,22 +1,18 @@
-"""The paper's protocols: data collection (Table VIII) and the ten test scenarios (Table VI).
+"""The paper's protocols on virtual subjects: the data-collection sets (Table VIII) and the ten
+test scenarios (Table VI) turned into physical settings, plus the optional data-collection designs.
 
-Data collection: 32 setting sets relative to each subject's initial physiological gait (IPG); each
-set is walked with a transient of ~15 s followed by a ~60 s rated walk (paper Appendix). BWS
-deviations are in % of body weight. Values are snapped to the device grid and clipped to Table I.
-
-Scenarios: the initial deviation of each scenario is the inverse of the therapists' heuristic rule
-of Table VI (the rule moves the setting back towards the physiological region; research notes §7).
-Magnitudes are in grid steps for angles, speeds and orthosis speed and in % of body weight for BWS
-(Table VIII magnitudes, because a few 5-kg steps barely change the gait); they were chosen so that
-each scenario shows its listed observation on the simulator (checked in tests/sim).
+The tables themselves are :mod:`gaitloop.core.protocol` (``TABLE_VIII``, ``SCENARIOS``,
+``HEURISTIC_RULES``); here they meet a virtual subject's IPG. Each set is walked with the
+transient then the rated window of :mod:`gaitloop.core.protocol` (15 s + 60 s, paper Appendix).
+BWS deviations are in % of body weight. Values are snapped to the device grid and clipped to
+Table I.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from gaitloop.core.protocol import HEURISTIC_RULES, SCENARIOS, TABLE_VIII, ProtocolSet, Scenario
 from gaitloop.core.protocol_designs import (
     MULTI_DEVIATION_SETTINGS,
     MULTI_DEVIATION_STEPS,
@@ -48,57 +44,6 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class ProtocolSet:
-    """One row of Table VIII: deviations from the IPG by setting key (physical units; BWS in % of
-    body weight)."""
-
-    index: int
-    group: str
-    deviation: dict[str, float]
-
-
-TABLE_VIII: tuple[ProtocolSet, ...] = tuple(
-    ProtocolSet(i + 1, g, d)
-    for i, (g, d) in enumerate(
-        [
-            ("initial", {}),
-            ("speed", {"speed": 0.5}),
-            ("speed", {"speed": 1.0}),
-            ("speed", {"speed": -0.5}),
-            ("speed", {"speed": -1.0}),
-            ("orthosis_speed", {"orthosis_speed": 0.03}),
-            ("orthosis_speed", {"orthosis_speed": 0.05}),
-            ("orthosis_speed", {"orthosis_speed": -0.03}),
-            ("orthosis_speed", {"orthosis_speed": -0.05}),
-            ("bws", {"bws": 15.0}),
-            ("bws", {"bws": 30.0}),
-            ("bws", {"bws": -15.0}),
-            ("bws", {"bws": -30.0}),
-            ("hip_rom", {"hip_rom": 6.0}),
-            ("hip_rom", {"hip_rom": 12.0}),
-            ("hip_rom", {"hip_rom": -6.0}),
-            ("hip_rom", {"hip_rom": -12.0}),
-            ("hip_rom+hip_offset", {"hip_rom": 12.0, "hip_offset": -3.0}),
-            ("hip_rom+hip_offset", {"hip_rom": 12.0, "hip_offset": 3.0}),
-            ("hip_rom+hip_offset", {"hip_rom": -12.0, "hip_offset": -3.0}),
-            ("hip_rom+hip_offset", {"hip_rom": -12.0, "hip_offset": 3.0}),
-            ("hip_offset", {"hip_offset": 4.0}),
-            ("hip_offset", {"hip_offset": 8.0}),
-            ("hip_offset", {"hip_offset": -5.0}),
-            ("knee_rom", {"knee_rom": 6.0}),
-            ("knee_rom", {"knee_rom": 12.0}),
-            ("knee_rom", {"knee_rom": -9.0}),
-            ("knee_rom", {"knee_rom": -15.0}),
-            ("knee_rom+knee_offset", {"knee_rom": 15.0, "knee_offset": 6.0}),
-            ("knee_rom+knee_offset", {"knee_rom": 21.0, "knee_offset": 6.0}),
-            ("knee_offset", {"knee_offset": 4.0}),
-            ("knee_offset", {"knee_offset": 8.0}),
-        ]
-    )
-)
-
-
 def apply_deviation(base: np.ndarray, deviation: dict[str, float], mass_kg: float) -> np.ndarray:
     """base (7,) physical + deviation (BWS in % of body weight), snapped to grid and range."""
     out = np.array(base, dtype=float)
@@ -114,7 +59,7 @@ def data_collection_protocol(subject: Subject) -> list[tuple[ProtocolSet, np.nda
     return [(ps, apply_deviation(ipg, ps.deviation, subject.mass_kg)) for ps in TABLE_VIII]
 
 
-# Space-filling design (issue 9): the box of Table VIII's single-setting deviations, every set
+# Space-filling design: the box of Table VIII's single-setting deviations, every set
 # varying all seven settings at once (BWS in % of body weight).
 SPACE_FILLING_BOX: dict[str, tuple[float, float]] = {
     "hip_rom": (-12.0, 12.0),
@@ -208,70 +153,7 @@ def mixed_protocol(subject: Subject, seed: int = 0) -> list[tuple[ProtocolSet, n
 PROTOCOLS = ("table8", "space_filling", "multi_deviation", "mixed")
 
 
-# Table VI, right column: observation → the therapists' rule as (setting, direction) in order.
-HEURISTIC_RULES: dict[str, tuple[tuple[str, int], ...]] = {
-    "limited_clearance": (("knee_rom", 1),),
-    "short_steps": (("hip_rom", 1), ("speed", 1)),
-    "foot_dragging": (("speed", -1), ("orthosis_speed", 1)),
-    "large_steps": (("hip_rom", -1),),
-    "late_heel_strike": (("hip_offset", -1), ("hip_rom", -1)),
-    "early_heel_strike": (("hip_offset", 1), ("speed", 1)),
-    "hip_extension": (("hip_offset", 1), ("hip_rom", 1)),
-    "bouncing": (("bws", -1), ("speed", -1)),
-    "foot_slipping": (("orthosis_speed", -1), ("knee_rom", -1)),
-    "knee_buckling": (("bws", 1), ("knee_rom", 1)),
-}
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A Table VI test scenario.
-
-    Attributes:
-        number: 1–10.
-        observations: the observation names it should show (keys of
-            :data:`gaitloop.sim.observables.OBSERVATIONS`).
-        rule: the therapists' expected adaptations (setting, direction) from Table VI.
-        deviation: the initial deviation from the IPG (physical units; BWS in % of body weight).
-    """
-
-    number: int
-    title: str
-    observations: tuple[str, ...]
-    rule: tuple[tuple[str, int], ...]
-    deviation: dict[str, float]
-
-
-SCENARIOS: tuple[Scenario, ...] = (
-    Scenario(1, "Limited foot clearance, foot dropping", ("limited_clearance",),
-             (("knee_rom", 1),), {"knee_rom": -18.0}),
-    Scenario(2, "Short steps", ("short_steps",),
-             (("hip_rom", 1), ("speed", 1)), {"hip_rom": -15.0, "speed": -0.6}),
-    Scenario(3, "Foot dragging", ("foot_dragging",),
-             (("speed", -1), ("orthosis_speed", 1)), {"speed": 0.4, "orthosis_speed": -0.04}),
-    Scenario(4, "Large steps, late heel strike", ("large_steps", "late_heel_strike"),
-             (("hip_rom", -1), ("hip_offset", -1)), {"hip_rom": 6.0, "hip_offset": 5.0}),
-    Scenario(5, "Short steps, hip extension", ("short_steps", "hip_extension"),
-             (("hip_rom", 1), ("hip_offset", 1)), {"hip_rom": -12.0, "hip_offset": -4.0}),
-    Scenario(6, "Bouncing", ("bouncing",),
-             (("speed", -1), ("bws", -1)), {"speed": 0.3, "bws": 30.0}),
-    Scenario(7, "Foot slipping", ("foot_slipping",),
-             (("knee_rom", -1), ("orthosis_speed", -1)), {"knee_rom": 9.0, "orthosis_speed": 0.09}),
-    Scenario(8, "Knee buckling", ("knee_buckling",),
-             (("knee_rom", 1), ("bws", 1)), {"knee_rom": -3.0, "bws": -35.0}),
-    Scenario(9, "Large steps, early heel strike", ("large_steps", "early_heel_strike"),
-             (("hip_rom", -1), ("hip_offset", 1), ("speed", 1)),
-             {"hip_rom": 6.0, "hip_offset": -4.0, "speed": -0.2}),
-    Scenario(10, "Large steps, late heel strike, foot slipping",
-             ("large_steps", "late_heel_strike", "foot_slipping"),
-             (("hip_rom", -1), ("hip_offset", -1), ("knee_rom", -1), ("orthosis_speed", -1)),
-             {"hip_rom": 6.0, "hip_offset": 4.0, "knee_rom": 6.0, "orthosis_speed": 0.03}),
-)
-
-
 def scenario_settings(subject: Subject, scenario: Scenario) -> np.ndarray:
     """Initial physical settings (7,) of a scenario for a subject."""
     return apply_deviation(ipg_settings(subject), scenario.deviation, subject.mass_kg)
 
-
-assert all(k in SETTING_KEYS for s in SCENARIOS for k in s.deviation)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitloop.core.features import extract_features
+from gaitloop.core.protocol import TRANSIENT_S, WALK_S
 from gaitloop.core.signals import Recording
 
 from .ground_truth import ground_truth
@@ -32,10 +33,7 @@ from .protocols import (
 from .subjects import Subject, chart_body, sample_subjects
 from .therapist import RaterProfile, VirtualTherapist, sample_raters, view_walk
 
-__all__ = ["RATED_S", "TRANSIENT_S", "Condition", "SimulatedStudy", "simulate_study"]
-
-TRANSIENT_S = 15.0
-RATED_S = 60.0
+__all__ = ["Condition", "SimulatedStudy", "simulate_study"]
 Progress = Callable[[int, int], None]
 
 
@@ -150,7 +148,7 @@ def simulate_subject(
     out = []
     for ps, u in protocol:
         plant.set_settings(u)
-        rec = plant.record(TRANSIENT_S + RATED_S).validated()
+        rec = plant.record(WALK_S).validated()
         feats = extract_features(rec, skip_s=TRANSIENT_S)
         per_leg = np.stack([feats.leg("left"), feats.leg("right")])
         view = view_walk(subject, u, rng)

@@ -21,6 +21,7 @@ from itertools import pairwise
 import numpy as np
 
 from gaitloop.core.features import extract_features
+from gaitloop.core.protocol import RATED_S, TRANSIENT_S
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.trials import RESPONSES, StepRecord, TrialRecord
 from gaitloop.core.trials import summarise as core_summarise
@@ -29,7 +30,6 @@ from .ground_truth import ground_truth
 from .physiology import ipg_settings
 from .plant import VirtualLokomat
 from .protocols import Scenario, scenario_settings
-from .study import RATED_S, TRANSIENT_S
 from .subjects import Subject, chart_body
 from .therapist import VirtualTherapist, is_physiological, view_walk
 

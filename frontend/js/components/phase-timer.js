@@ -19,7 +19,7 @@ export function phaseTimer(timing, { onPhase = () => {} } = {}) {
   // A click with the pointer (detail > 0) hands the keyboard back to the page: the pad keys,
   // Enter (save) and Space then work as documented instead of pressing this button again
   // ("Restart set" would throw the rating window away). Keyboard activation keeps the focus.
-  const startBtn = h("button.primary.big", { type: "button", onclick: (e) => { advance(); if (e.detail > 0) startBtn.blur(); } }, "Start set (15 s transient)");
+  const startBtn = h("button.primary.big", { type: "button", onclick: (e) => { advance(); if (e.detail > 0) startBtn.blur(); } }, `Start set (${timing.transient_s} s transient)`);
   const el = h("div.timer-box", h("div.timer", num, h("div.timer-mid", label, progress), startBtn));
   let phase = "idle";
   let endsAt = 0;

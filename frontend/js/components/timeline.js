@@ -4,7 +4,7 @@
 // stop diamond. Symbols and words carry the meaning; colour only repeats it.
 
 import { h, svg } from "../dom.js";
-import { fmtValue, specOf } from "../meta.js";
+import { fmtValue, specOf, stopReason } from "../meta.js";
 
 export const ANSWER = {
   agree: { sym: "✓", word: "agree", color: "#009e73" },
@@ -69,11 +69,12 @@ export function timeline(meta) {
         bits.push("therapist: physiological (square)");
       }
       if (s.algorithm_stop) {
+        const why = stopReason(meta, s.recommendation?.reason);
         const cx = x(s.index);
         const top = cy - 30;
         parts.push(svg("polygon", { points: `${cx},${top - 11} ${cx + 11},${top} ${cx},${top + 11} ${cx - 11},${top}`, fill: "#cc79a7", stroke: "#1b1f24", "stroke-width": 1.5, class: "tl-diamond", "data-step": s.index },
-          svg("title", {}, "Algorithm: stop, physiological gait reached")));
-        bits.push("algorithm: stop (diamond)");
+          svg("title", {}, `Algorithm: ${why.headline}`)));
+        bits.push(`algorithm: ${why.headline} (diamond)`);
       }
       const ax = s.applied_change ? x(s.index + 0.5) : x(s.index);
       if (s.applied_change) {

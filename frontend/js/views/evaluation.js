@@ -8,8 +8,9 @@ import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
 
-const PHASES = [["HS", "Heel strike"], ["MS", "Mid-stance"], ["TO", "Toe off"], ["MSW", "Mid-swing"], ["overall", "Overall"]];
-const SETTINGS = [["hip_rom", "Hip range of motion"], ["hip_offset", "Hip offset"], ["knee_rom", "Knee range of motion"], ["knee_offset", "Knee offset"], ["speed", "Speed"], ["orthosis_speed", "Orthosis speed"], ["bws", "Body weight support"]];
+// rows of Tables III–V: the rated phases and the seven settings in /meta's order, then overall
+const phaseRows = (meta) => [...meta.phases.map((p) => [p.code, p.label]), ["overall", "Overall"]];
+const settingRows = (meta) => meta.settings.map((s) => [s.key, s.label]);
 
 const ms = (c, d = 2, scale = 1) => (c && c.mean !== null && c.mean !== undefined ? `${(c.mean * scale).toFixed(d)} ± ${((c.sd ?? 0) * scale).toFixed(d + 1)}` : "–");
 
@@ -20,37 +21,37 @@ function table(testid, label, head, rows) {
       r.map((c, j) => h(j ? "td.num" : "th", j ? {} : { scope: "row" }, String(c)))))));
 }
 
-export function table3Rows(t) {
-  return PHASES.filter(([k]) => t[k]).map(([k, name]) => [name, ms(t[k]["31"]), ms(t[k]["32"]), ms(t[k]["21"])]);
+export function table3Rows(t, meta) {
+  return phaseRows(meta).filter(([k]) => t[k]).map(([k, name]) => [name, ms(t[k]["31"]), ms(t[k]["32"]), ms(t[k]["21"])]);
 }
 
-export function table5Rows(t) {
+export function table5Rows(t, meta) {
   const row = (key, name) => {
     const r = t[key] || {};
     return [name, ms(r.C1, 1), key === "none" ? "–" : ms(r.C2, 1), ms(r.C3, 1)];
   };
   const keys = Object.keys(t);
   const none = keys.find((k) => k === "none" || k === "no_adaptation");
-  return [...(none ? [row(none, "No adaptation")] : []), ...SETTINGS.filter(([k]) => t[k]).map(([k, n]) => row(k, n)), row("overall", "Overall accuracy")];
+  return [...(none ? [row(none, "No adaptation")] : []), ...settingRows(meta).filter(([k]) => t[k]).map(([k, n]) => row(k, n)), row("overall", "Overall accuracy")];
 }
 
-function results(box, result) {
+function results(box, result, meta) {
   const parts = [h("p.small", { "data-testid": "eval-summary" }, `Model v${result.model.version}: ${result.splits} random 80/20 splits (seed ${result.seed}) over ${result.n_rows} rating rows of ${result.n_conditions} conditions${result.seconds ? `, ${Number(result.seconds).toFixed(1)} s` : ""}.`)];
   for (const [lv, t] of Object.entries(result.table3 || {})) {
     parts.push(h("h3", `Table III — reward model, S = ${lv}${lv === "2" ? " (binary)" : ""}`),
-      table(`table-iii-${lv}`, `Table III S=${lv}`, ["Gait phase", "Δr̄31", "Δr̄32", "Δr̄21"], table3Rows(t)));
+      table(`table-iii-${lv}`, `Table III S=${lv}`, ["Gait phase", "Δr̄31", "Δr̄32", "Δr̄21"], table3Rows(t, meta)));
   }
   const t4 = result.table4 || {};
   parts.push(h("h3", "Table IV — steady-state model error ē (fraction of range)"),
-    table("table-iv", "Table IV", ["Setting", "Error ē"], [...SETTINGS.filter(([k]) => t4[k]).map(([k, n]) => [n, ms(t4[k], 4)]), ["Overall", ms(t4.overall, 4)]]));
+    table("table-iv", "Table IV", ["Setting", "Error ē"], [...settingRows(meta).filter(([k]) => t4[k]).map(([k, n]) => [n, ms(t4[k], 4)]), ["Overall", ms(t4.overall, 4)]]));
   for (const [lv, t] of Object.entries(result.table5 || {})) {
     parts.push(h("h3", `Table V — overall algorithm, S = ${lv} (in %)`),
-      table(`table-v-${lv}`, `Table V S=${lv}`, ["Setting", "p C1", "p C2", "p C3"], table5Rows(t)));
+      table(`table-v-${lv}`, `Table V S=${lv}`, ["Setting", "p C1", "p C2", "p C3"], table5Rows(t, meta)));
   }
   clear(box, parts);
 }
 
-export async function mount(root) {
+export async function mount(root, ctx) {
   const modelSel = h("select", { id: "ev-model", name: "model_id" }, h("option", { value: "" }, "active model"));
   const splits = h("input", { id: "ev-splits", name: "splits", type: "number", min: 2, max: 1000, value: 20 });
   const seed = h("input", { id: "ev-seed", name: "seed", type: "number", min: 0, value: 0 });
@@ -74,7 +75,7 @@ export async function mount(root) {
           return;
         }
         const done = d.result ? d : await api.get(`/jobs/${job.id}`);
-        results(box, done.result);
+        results(box, done.result, ctx.meta);
         toast("Evaluation finished", "ok");
       }
     }, (status) => connectionBanner("eval", status === CONNECTION.lost, "Connection lost — reconnecting to the evaluation job…"));

@@ -3,7 +3,7 @@
 
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
-import { fmtTime } from "../meta.js";
+import { fmtTime, liveStrategies } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
@@ -47,9 +47,11 @@ export async function mount(root, ctx) {
       : h("input", { name: key, id: `hp-${key}`, type: "number", min: 0, step: "any", placeholder: "default" });
     return { key, input, el: field(label, input, help) };
   });
-  const strategy = h("select", { id: "hp-strategy", name: "strategy" }, ["paper", "mean_reversion", "random"].map((s) => h("option", { value: s }, s)));
-  // the forward strategy's model and ensemble (docs/recommender.md): without it, trials on this
-  // version cannot use strategy "forward"
+  // the strategies a live trial may run (from /meta), the default first and selected
+  const strategy = h("select", { id: "hp-strategy", name: "strategy" },
+    liveStrategies(ctx.meta).map((s) => h("option", { value: s.name, selected: s.default }, `${s.name} — ${s.label}`)));
+  // the forward strategy's model and ensemble (docs/recommender.md): fitted anyway when the
+  // version's strategy is forward; without it, trials on this version cannot use "forward"
   const forward = h("input", { type: "checkbox", id: "hp-forward", name: "forward" });
   const error = h("p.form-error", { role: "alert" });
   const trainBtn = h("button.primary.big", { type: "submit" }, "Retrain model");

@@ -7,7 +7,7 @@
 
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
-import { fmtTime } from "../meta.js";
+import { fmtTime, strategyLabel } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
@@ -48,7 +48,7 @@ export function filterQuery(values) {
   return q.toString();
 }
 
-export async function mount(root) {
+export async function mount(root, ctx) {
   const from = h("input", { type: "date", id: "st-from", name: "date_from" });
   const to = h("input", { type: "date", id: "st-to", name: "date_to" });
   const kind = h("select", { id: "st-kind", name: "kind" }, [["", "all sessions"], ["closed_loop", "closed loop"], ["data_collection", "data collection"]].map(([v, t]) => h("option", { value: v }, t)));
@@ -185,7 +185,7 @@ export async function mount(root) {
         table("table-vii", T7_HEAD, t7Rows(t7.all, t7.bodies), { overallLast: true, label: "Table VII, all strategies" })];
       for (const [name, t] of Object.entries(t7.strategies)) {
         if (Object.keys(t7.strategies).length < 2) break;
-        parts.push(h("h4", `Strategy: ${name}`), table(`table-vii-${name}`, T7_HEAD, t7Rows(t, t7.bodies), { overallLast: true, label: `Table VII, ${name}` }));
+        parts.push(h("h4", `Strategy: ${name} (${strategyLabel(ctx.meta, name)})`), table(`table-vii-${name}`, T7_HEAD, t7Rows(t, t7.bodies), { overallLast: true, label: `Table VII, ${name}` }));
       }
       clear(t7Box, parts);
     }

@@ -165,7 +165,7 @@ async function mountSession(root, ctx, sessionId) {
     const set = protocol.sets.find((x) => x.set === selected);
     try {
       await api.post(`/sessions/${sessionId}/virtual-device`, { condition_id: set.condition_id, speedup: Number(walkSpeed.value) });
-      walkNote.textContent = `Virtual patient walking set ${set.set}; the recording is stored after 15 s transient + 60 s walk.`;
+      walkNote.textContent = `Virtual patient walking set ${set.set}; the recording is stored after ${meta.timing.transient_s} s transient + ${meta.timing.rating_window_s} s walk.`;
     } catch (err) {
       walkNote.textContent = describe(err);
     }

@@ -32,8 +32,11 @@ def _err(exc: svc.TrialError) -> APIError:
 
 
 def _scenario_settings(subject: Subject, scenario: int) -> dict[str, float]:
+    """A Table VI scenario's initial settings on the virtual device: the scenario deviates from
+    the virtual subject's hidden IPG, which only the simulator knows (hence ``gaitloop.sim``)."""
+    from gaitloop.core.protocol import SCENARIOS
     from gaitloop.services.virtual_device import virtual_body
-    from gaitloop.sim.protocols import SCENARIOS, scenario_settings
+    from gaitloop.sim.protocols import scenario_settings
 
     body = virtual_body(subject.code, subject.height_cm, subject.weight_kg, subject.age_years,
                         subject.sex)

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import AfterValidator
 
-__all__ = ["UTCTime"]
+from gaitloop.core.protocol import LIVE_STRATEGIES
+
+__all__ = ["LiveStrategy", "UTCTime"]
+
+LiveStrategy = Literal[LIVE_STRATEGIES]  # type: ignore[valid-type]
+"""A strategy name a live trial may run (:data:`gaitloop.core.protocol.LIVE_STRATEGIES`)."""
 
 
 def _utc(moment: datetime) -> datetime:

@@ -6,6 +6,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from gaitloop.api.schemas.common import LiveStrategy
+from gaitloop.core.protocol import DEFAULT_STRATEGY
+
 __all__ = ["JobOut", "ModelOut", "TrainIn"]
 
 
@@ -20,8 +23,8 @@ class TrainIn(BaseModel):
     l1_steady: float | None = Field(None, ge=0, description="λ3 on ‖M‖₁")
     alpha: float | None = Field(None, gt=0, description="gain α of eq. (6)")
     beta: float | None = Field(None, ge=0, description="stopping threshold β")
-    strategy: Literal["forward", "paper", "mean_reversion", "random"] = Field(
-        "forward", description="the version's default strategy for new trials; forward (the "
+    strategy: LiveStrategy = Field(
+        DEFAULT_STRATEGY, description="the version's default strategy for new trials; forward (the "
         "default) also fits the forward model and its ensemble (needs ≥ 2 subjects)")
     forward: bool = Field(False, description="also fit the forward model and its ensemble for "
                           "a version whose default strategy is another one")

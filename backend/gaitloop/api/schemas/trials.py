@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from gaitloop.api.schemas.common import LiveStrategy
+
 __all__ = ["ApplyIn", "DeviceSettingsIn", "ResponseIn", "SamplesIn", "StepRatingsIn", "TrialIn"]
 
 
@@ -19,7 +21,7 @@ class TrialIn(BaseModel):
     )
     scenario: int | None = Field(None, ge=1, le=10, description="paper Table VI, 1–10")
     speedup: float = Field(1.0, ge=0.1, le=200, description="virtual device: × real time")
-    strategy: Literal["paper", "forward", "mean_reversion", "random"] | None = None
+    strategy: LiveStrategy | None = None
     model_id: int | None = Field(None, description="a ready model; the active one if omitted")
 
 
