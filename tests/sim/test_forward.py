@@ -83,6 +83,7 @@ def test_trials_with_forward_carry_paper_and_confidence(trained) -> None:
     assert set(out["baselines"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     assert out["confidence"]["n"] >= 0 and "high" in out["confidence"] or out["confidence"]["n"] == 0
     assert out["table7"]["overall"]["trials"] == 1
+    assert set(out["abab_share"]) == set(out["trials"]) and out["abab_share"]["forward"] == 0.0
 
 
 def test_space_filling_protocol_varies_several_settings_at_once() -> None:
