@@ -33,7 +33,6 @@ from gaitloop.services import audit, events
 from gaitloop.services.subjects import bounds_of
 
 __all__ = [
-    "STRATEGIES",
     "TrialError",
     "apply_change",
     "current_step",
@@ -46,7 +45,6 @@ __all__ = [
     "step_by_index",
 ]
 
-STRATEGIES = LIVE_STRATEGIES
 ANSWERS = ("agree", "disagree", "unsure")
 
 
@@ -112,8 +110,8 @@ def start_trial(
                 "no active model: a researcher must train and activate one first",
             )
     strategy = req.strategy or model.strategy or DEFAULT_STRATEGY
-    if strategy not in STRATEGIES:
-        raise TrialError(422, "invalid", f"strategy must be one of {', '.join(STRATEGIES)}",
+    if strategy not in LIVE_STRATEGIES:
+        raise TrialError(422, "invalid", f"strategy must be one of {', '.join(LIVE_STRATEGIES)}",
                          "strategy")
     if strategy == "forward" and not (model.parameters or {}).get("forward"):
         raise TrialError(422, "invalid",
