@@ -21,7 +21,7 @@ from itertools import pairwise
 import numpy as np
 
 from gaitloop.core.features import extract_features
-from gaitloop.core.protocol import RATED_S, TRANSIENT_S
+from gaitloop.core.protocol import TRANSIENT_S, WALK_S
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.trials import RESPONSES, StepRecord, TrialRecord
 from gaitloop.core.trials import summarise as core_summarise
@@ -31,15 +31,13 @@ from .physiology import ipg_settings
 from .plant import VirtualLokomat
 from .protocols import Scenario, scenario_settings
 from .subjects import Subject, chart_body
-from .therapist import VirtualTherapist, is_physiological, view_walk
+from .therapist import VirtualTherapist, is_physiological
+from .trial_therapist import TrialTherapist
 
 # Ground-truth changes smaller than this count as "unchanged" (index units; the index is a
 # deterministic function of the settings, so only steps that do not matter tie).
 GT_TIE = 1e-6
 
-# A therapist reports an observation to the strategies from 0.8 s_o (it rates a phase below 3 from
-# about D ≈ 1, i.e. before any single fault is obvious).
-OBSERVATION_THRESHOLD = 0.8
 
 __all__ = ["TrialResult", "TrialStep", "calibration", "make_context", "run_trial", "seeded_trial",
            "summarise", "to_record", "to_records"]
@@ -111,22 +109,22 @@ def run_trial(
     """Run one closed-loop trial (see module docstring)."""
     from gaitloop.core.control import Visit
 
-    rng = walk_rng or np.random.default_rng(np.random.SeedSequence([seed, 11]))
+    watcher = TrialTherapist(subject, therapist,
+                             walk_rng or np.random.default_rng(np.random.SeedSequence([seed, 11])))
     u = scenario_settings(subject, scenario)
     plant = VirtualLokomat(subject, u, seed=seed)
     result = TrialResult(subject.code, scenario.number, recommender.name)
     visits: list = []  # the trial's earlier measured states (core Visit), given to the strategy
     for index in range(cap + 1):
         plant.set_settings(u)
-        rec = plant.record(TRANSIENT_S + RATED_S)
+        rec = plant.record(WALK_S)
         x = extract_features(rec, skip_s=TRANSIENT_S).mean_legs()
-        view = view_walk(subject, u, rng)
-        ratings = therapist.rate(view)
+        ratings = watcher.rate(u)
         step = TrialStep(index, u.copy(), ratings, is_physiological(ratings), ground_truth(subject, u).index)
         result.steps.append(step)
         if index == cap:
             break
-        ctx = make_context(x, u.copy(), index, therapist.observation_salience(view, OBSERVATION_THRESHOLD),
+        ctx = make_context(x, u.copy(), index, watcher.observations(),
                            ratings=ratings, history=visits, body=chart_body(subject))
         visits.append(Visit(u.copy(), np.asarray(ratings).copy(), np.asarray(x).copy()))
         rec_ = recommender.recommend(ctx)
@@ -136,10 +134,10 @@ def run_trial(
         if rec_.stop or rec_.setting is None:
             step.stop = True
             if not step.physiological:  # the therapist keeps watching the final settings once more
-                step.physiological = is_physiological(therapist.rate(view_walk(subject, u, rng)))
+                step.physiological = watcher.judge_final()
             break
         step.setting, step.direction = rec_.setting, int(rec_.direction)
-        step.response = therapist.respond(subject, u, view, step.setting, step.direction)
+        step.response = watcher.respond(step.setting, step.direction)
         proposed = getattr(rec_, "proposed", None)
         if proposed is None:
             raise ValueError(f"{recommender.name}: recommendation without proposed settings")
