@@ -156,7 +156,7 @@ def test_bad_input_raises(case: str, message: str) -> None:
 
 def test_non_optimal_status_is_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
     X, r = _data()
-    fitter = RewardFitter(3, 3, capacity=30)
+    fitter = RewardFitter(3, 3, capacity=30, solver="clarabel")
 
     def fake_solve(*args: object, **kwargs: object) -> None:
         fitter.problem._status = "infeasible"  # type: ignore[attr-defined]

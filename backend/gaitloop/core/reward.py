@@ -17,6 +17,12 @@ equality ρ_i = ½ q_iᵀ vech(W) + x_iᵀw + b, shared by the S−1 hinge rows 
 are then 2-sparse. The data enter as cvxpy Parameters, so one compiled problem is re-solved
 across splits and hyperparameters (:class:`RewardFitter`); Clarabel is called with its
 single-threaded QDLDL factorisation (measured fastest here, docs/performance.md).
+
+Solvers: by default :class:`RewardFitter` first runs the dedicated interior-point method of
+:mod:`gaitloop.core.reward_ipm` (one dense p × p system per iteration over the *distinct* feature
+rows) and falls back to the compiled Clarabel problem whenever its status is not optimal;
+``solver="clarabel"`` uses Clarabel only (the reference). Samples carry weights c_i, so identical
+rows can be passed once with their count (:func:`gaitloop.core.fitting.merge_rows`).
 """
 
 from __future__ import annotations
@@ -28,8 +34,16 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
+from .reward_ipm import solve_ipm
+
+try:  # optional: BLAS threads only slow the small dense products of the fast path down
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # pragma: no cover - not installed
+    ThreadpoolController = None
+
 __all__ = [
     "MIN_SAMPLES",
+    "SOLVERS",
     "SOLVER_OPTIONS",
     "RewardFitError",
     "RewardFitter",
@@ -68,6 +82,23 @@ RETRY_OPTIONS: dict[str, Any] = {
     "max_iter": 400,
 }
 """Used once when the fast path does not return ``optimal``; failing again is an error."""
+
+
+SOLVERS = ("ipm", "clarabel")
+"""``RewardFitter`` solvers: the dedicated interior-point method with Clarabel as the fallback,
+or Clarabel only."""
+
+_BLAS: list[object] = []  # a lazily created ThreadpoolController (or None)
+
+
+def _single_blas_thread():  # type: ignore[no-untyped-def]
+    """Context limiting BLAS to one thread (a no-op without threadpoolctl)."""
+    import contextlib
+
+    if not _BLAS:
+        _BLAS.append(ThreadpoolController() if ThreadpoolController is not None else None)
+    ctl = _BLAS[0]
+    return contextlib.nullcontext() if ctl is None else ctl.limit(limits=1, user_api="blas")
 
 
 class RewardFitError(ValueError):
@@ -155,21 +186,27 @@ def hinge_labels(mapped: np.ndarray, levels: int) -> np.ndarray:
 
 
 def reward_objective(
-    model: RewardModel, X: np.ndarray, ratings: np.ndarray, l1_quadratic: float, l1_linear: float
+    model: RewardModel, X: np.ndarray, ratings: np.ndarray, l1_quadratic: float, l1_linear: float,
+    weights: np.ndarray | None = None,
 ) -> float:
-    """Value of the objective of eq. (5) at ``model`` (raw ratings, optimal slacks)."""
+    """Value of the objective of eq. (5) at ``model`` (raw ratings, optimal slacks; sample
+    weights (N,), None: all 1)."""
     mapped = map_ratings(np.asarray(ratings), model.levels)
     y = hinge_labels(mapped, model.levels)
     r = np.asarray(model.value(X))
     c = np.arange(1, model.levels) + 0.5
-    hinge = np.maximum(0.0, 1.0 - y * (r[:, None] - c[None, :])).sum()
+    loss = np.maximum(0.0, 1.0 - y * (r[:, None] - c[None, :])).sum(axis=1)
+    hinge = loss.sum() if weights is None else float(np.asarray(weights, dtype=float) @ loss)
     return float(hinge + l1_quadratic * np.abs(model.W).sum() + l1_linear * np.abs(model.w).sum())
 
 
 def _check_inputs(
-    X: np.ndarray, ratings: np.ndarray | Sequence[int], levels: int
+    X: np.ndarray, ratings: np.ndarray | Sequence[int], levels: int, n_samples: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Validate and return (X float (N, n), raw ratings int (N,), mapped ratings)."""
+    """Validate and return (X float (N, n), raw ratings int (N,), mapped ratings).
+
+    ``n_samples``: the number of rating samples the rows stand for (the sum of their weights;
+    None: one per row), checked against MIN_SAMPLES."""
     if levels not in (2, 3):
         raise RewardFitError(f"levels must be 2 or 3, got {levels!r}")
     X = np.asarray(X, dtype=float)
@@ -180,9 +217,10 @@ def _check_inputs(
         raise RewardFitError(
             f"shape mismatch: X has {X.shape[0]} samples, ratings has shape {r.shape}"
         )
-    if X.shape[0] < MIN_SAMPLES:
+    count = X.shape[0] if n_samples is None else n_samples
+    if count < MIN_SAMPLES:
         raise RewardFitError(
-            f"too few samples: {X.shape[0]} rating samples, need at least {MIN_SAMPLES}"
+            f"too few samples: {count:g} rating samples, need at least {MIN_SAMPLES}"
         )
     if not np.all(np.isfinite(X)):
         raise RewardFitError("X contains NaN or inf")
@@ -210,14 +248,32 @@ class RewardFitter:
     rows, which do not change the optimum.
     """
 
-    def __init__(self, n_features: int, levels: int, capacity: int, eps: float = 1e-6) -> None:
+    def __init__(
+        self, n_features: int, levels: int, capacity: int, eps: float = 1e-6, solver: str = "ipm"
+    ) -> None:
         if levels not in (2, 3):
             raise RewardFitError(f"levels must be 2 or 3, got {levels!r}")
         if not eps > 0:
             raise RewardFitError(f"eps must be > 0, got {eps!r}")
-        n, N, L = int(n_features), int(capacity), levels - 1
-        self.n_features, self.levels, self.capacity, self.eps = n, levels, N, float(eps)
-        self._iu = np.triu_indices(n, 1)
+        if solver not in SOLVERS:
+            raise RewardFitError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        self.n_features, self.levels, self.capacity = int(n_features), levels, int(capacity)
+        self.eps, self.solver = float(eps), solver
+        self._iu = np.triu_indices(self.n_features, 1)
+        self.fallbacks = 0
+        """Fits that fell back from the interior-point method to Clarabel."""
+        self._problem: cp.Problem | None = None
+
+    @property
+    def problem(self) -> cp.Problem:
+        """The compiled Clarabel problem (built on first use)."""
+        if self._problem is None:
+            self._build()
+        assert self._problem is not None
+        return self._problem
+
+    def _build(self) -> None:
+        n, N, L = self.n_features, self.capacity, self.levels - 1
         self.W = cp.Variable((n, n), symmetric=True)
         self.w = cp.Variable(n)
         self.b = cp.Variable()
@@ -241,7 +297,7 @@ class RewardFitter:
             cons.append(xi >= 1 - cp.multiply(self._y[l], rho - (l + 1.5)))
             hinge = hinge + self._c @ xi
         reg = self._l1 * (cp.norm1(diag) + 2 * cp.norm1(upper)) + self._l2 * cp.norm1(self.w)
-        self.problem = cp.Problem(cp.Minimize(hinge + reg), cons)
+        self._problem = cp.Problem(cp.Minimize(hinge + reg), cons)
 
     def fit(
         self,
@@ -250,17 +306,57 @@ class RewardFitter:
         *,
         l1_quadratic: float,
         l1_linear: float,
+        weights: np.ndarray | None = None,
     ) -> RewardModel:
-        """Solve eq. (5) for scaled X (N, n) and raw ratings (N,) in 1..3; see fit_reward_model."""
-        X, raw, mapped = _check_inputs(X, ratings, self.levels)
+        """Solve eq. (5) for scaled X (N, n) and raw ratings (N,) in 1..3; see fit_reward_model.
+
+        ``weights``: c_i ≥ 0 per sample, shape (N,) (None: all 1); a row of weight k stands for
+        k identical samples. ``objective`` of the result is eq. (5) with these weights.
+        """
+        total = None
+        if weights is not None:
+            total = float(np.sum(np.asarray(weights, dtype=float)))
+        X, raw, mapped = _check_inputs(X, ratings, self.levels, total)
         N, n = X.shape
         if n != self.n_features:
             raise RewardFitError(f"X has {n} features, the fitter was built for {self.n_features}")
-        if N > self.capacity:
-            raise RewardFitError(f"{N} samples exceed the fitter's capacity of {self.capacity}")
         for name, lam in (("l1_quadratic", l1_quadratic), ("l1_linear", l1_linear)):
             if not (np.isfinite(lam) and lam >= 0):
                 raise RewardFitError(f"{name} must be a finite number ≥ 0, got {lam!r}")
+        c = np.ones(N) if weights is None else np.asarray(weights, dtype=float)
+        if c.shape != (N,) or not np.all(np.isfinite(c)) or np.any(c < 0):
+            raise RewardFitError(f"weights must be (N,) = ({N},) finite and ≥ 0, got shape {c.shape}")
+        W = None
+        if self.solver == "ipm":
+            with _single_blas_thread():
+                res = solve_ipm(X, mapped, c, levels=self.levels, l1_quadratic=float(l1_quadratic),
+                                l1_linear=float(l1_linear), eps=self.eps)
+            if res.status == "optimal":
+                W, w, b, status = res.W, res.w, res.b, f"optimal (ipm, {res.iterations} iterations)"
+            else:
+                self.fallbacks += 1
+        if W is None:
+            W, w, b, status = self._fit_clarabel(X, mapped, c, float(l1_quadratic), float(l1_linear))
+        W = 0.5 * (W + W.T)
+        evals, evecs = np.linalg.eigh(W)
+        if evals[-1] > -self.eps:  # projection onto W ⪯ −εI, with 0.1 % of ε as rounding margin
+            W = (evecs * np.minimum(evals, -1.001 * self.eps)) @ evecs.T
+            W = 0.5 * (W + W.T)
+        model = RewardModel(
+            W=W, w=np.asarray(w, dtype=float).copy(), b=float(b), levels=self.levels, eps=self.eps,
+            meta={"n_samples": int(round(c.sum())), "solver_status": status},
+        )
+        obj = reward_objective(model, X, raw, l1_quadratic, l1_linear, weights=c)
+        return RewardModel(model.W, model.w, model.b, model.levels, obj, model.eps, model.meta)
+
+    def _fit_clarabel(
+        self, X: np.ndarray, mapped: np.ndarray, c: np.ndarray, l1q: float, l1l: float
+    ) -> tuple[np.ndarray, np.ndarray, float, str]:
+        """The compiled Clarabel problem (padded with zero-weight rows up to ``capacity``)."""
+        N, n = X.shape
+        if N > self.capacity:
+            raise RewardFitError(f"{N} samples exceed the fitter's capacity of {self.capacity}")
+        problem = self.problem
         Xp = np.zeros((self.capacity, n))
         Xp[:N] = X
         i, j = self._iu
@@ -271,28 +367,15 @@ class RewardFitter:
         y[:N] = hinge_labels(mapped, self.levels)
         for l, p in enumerate(self._y):
             p.value = y[:, l]
-        c = np.zeros(self.capacity)
-        c[:N] = 1.0
-        self._c.value = c
-        self._l1.value = float(l1_quadratic)
-        self._l2.value = float(l1_linear)
+        cp_ = np.zeros(self.capacity)
+        cp_[:N] = c
+        self._c.value = cp_
+        self._l1.value = l1q
+        self._l2.value = l1l
         status = self._solve()
-        W = np.asarray(self.W.value, dtype=float)
-        W = 0.5 * (W + W.T)
-        evals, evecs = np.linalg.eigh(W)
-        if evals[-1] > -self.eps:  # projection onto W ⪯ −εI, with 0.1 % of ε as rounding margin
-            W = (evecs * np.minimum(evals, -1.001 * self.eps)) @ evecs.T
-            W = 0.5 * (W + W.T)
-        model = RewardModel(
-            W=W,
-            w=np.asarray(self.w.value, dtype=float).copy(),
-            b=float(self.b.value),
-            levels=self.levels,
-            eps=self.eps,
-            meta={"n_samples": int(N), "solver_status": status},
-        )
-        obj = reward_objective(model, X, raw, l1_quadratic, l1_linear)
-        return RewardModel(model.W, model.w, model.b, model.levels, obj, model.eps, model.meta)
+        assert problem.status == status
+        return np.asarray(self.W.value, dtype=float), np.asarray(self.w.value, dtype=float), \
+            float(self.b.value), status
 
     def _solve(self) -> str:
         status = "not solved"
@@ -315,6 +398,8 @@ def fit_reward_model(
     l1_quadratic: float,
     l1_linear: float,
     eps: float = 1e-6,
+    weights: np.ndarray | None = None,
+    solver: str = "ipm",
 ) -> RewardModel:
     """Fit one phase's reward model by eq. (5).
 
@@ -325,6 +410,8 @@ def fit_reward_model(
         l1_quadratic: λ1 ≥ 0 (elementwise L1 of W).
         l1_linear: λ2 ≥ 0 (L1 of w).
         eps: ε > 0, W ⪯ −εI.
+        weights: sample weights c_i ≥ 0, shape (N,) (None: all 1).
+        solver: ``"ipm"`` (dedicated method, Clarabel as fallback) or ``"clarabel"``.
 
     Returns:
         The fitted :class:`RewardModel`.
@@ -334,6 +421,8 @@ def fit_reward_model(
             integer, NaN/inf, shape mismatch, fewer than MIN_SAMPLES samples, or a solver status
             other than optimal.
     """
-    X_arr, _, _ = _check_inputs(X, ratings, levels)
-    fitter = RewardFitter(X_arr.shape[1], levels, X_arr.shape[0], eps=eps)
-    return fitter.fit(X_arr, ratings, l1_quadratic=l1_quadratic, l1_linear=l1_linear)
+    total = None if weights is None else float(np.sum(np.asarray(weights, dtype=float)))
+    X_arr, _, _ = _check_inputs(X, ratings, levels, total)
+    fitter = RewardFitter(X_arr.shape[1], levels, X_arr.shape[0], eps=eps, solver=solver)
+    return fitter.fit(X_arr, ratings, l1_quadratic=l1_quadratic, l1_linear=l1_linear,
+                      weights=weights)
