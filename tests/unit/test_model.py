@@ -7,16 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from gaitloop.core.control import (
-    MeanReversionRecommender,
-    PaperRecommender,
-    RandomRecommender,
-    Recommender,
-    StepContext,
-)
+from gaitloop.core.control import Recommender, StepContext
 from gaitloop.core.dataset import Dataset, DatasetError
 from gaitloop.core.model import Hyperparameters, TrainedModel, train_model
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS
+from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender, RandomRecommender
 from gaitloop.core.synthetic import synthetic_study
 
 

@@ -21,7 +21,7 @@ by :func:`choose_step` and shared by every strategy:
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -31,13 +31,7 @@ from .reward import RewardModel
 from .settings import N_SETTINGS, SETTING_KEYS, SETTINGS, SettingsError, as_array, normalise
 from .steady_state import SteadyStateModel
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .strategies import MeanReversionRecommender, PaperRecommender, RandomRecommender
-
 __all__ = [
-    "MeanReversionRecommender",
-    "PaperRecommender",
-    "RandomRecommender",
     "Recommendation",
     "Recommender",
     "StepContext",
@@ -284,11 +278,3 @@ def recommend(
         model_version=model_version,
     )
 
-
-def __getattr__(name: str) -> Any:
-    """Strategies live in :mod:`gaitloop.core.strategies`; re-exported here lazily."""
-    if name in ("PaperRecommender", "MeanReversionRecommender", "RandomRecommender"):
-        from . import strategies
-
-        return getattr(strategies, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
