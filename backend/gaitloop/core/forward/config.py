@@ -49,7 +49,11 @@ class ForwardConfig:
             visits (0: all of them).
         posterior_sd: prior sd (grid steps) of the IPG posterior given the trial's ratings.
         patience: stop ("no_improvement") once this many rated walks in a row have not raised
-            the ratings sum above its best so far in the trial; None: never.
+            the ratings sum above its best so far in the trial; None: never. None ships:
+            chosen by the highest reached share on the training subjects' development folds
+            (``gaitloop simulate tune --grid patience=none,3,4,5,6 --subjects 16`` on a
+            40-subject multi_deviation study: 91.2 % of 160 trials reached without patience,
+            68–81 % with k = 3…6, which stop earlier with fewer adaptations).
     """
 
     margin: float = 0.1
