@@ -7,6 +7,7 @@ Heavy imports happen inside the commands so that ``--help`` stays instant.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import typer
@@ -75,17 +76,28 @@ def evaluate_cmd(
     workers: int = typer.Option(0, "--workers", min=0, help="Processes (0: usable CPUs, ≤ 8)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Tables III, IV, V (paper §V) by repeated 80/20 splits, plus Table V of mean reversion."""
+    """Tables III, IV, V (paper §V) by repeated 80/20 splits, plus Table V of mean reversion.
+
+    After the first splits it prints the whole run's estimate on stderr ("500 splits: about N s
+    with W workers"); the progress bar then shows the time left."""
+    from tqdm import tqdm
+
     from gaitloop.sim.evaluation import evaluate_study
 
     dataset = _load_dataset(data)
-    with _bar(splits, "splits", not as_json) as bar:
-        state = {"done": 0}
+    with tqdm(total=splits, desc="splits", disable=as_json, unit="split") as bar:
+        state = {"done": 0, "told": False}
 
-        def progress(fraction: float, _msg: str = "") -> None:
+        def progress(fraction: float, msg: str = "") -> None:
             n = round(fraction * splits)
             bar.update(n - state["done"])
             state["done"] = n
+            left, _, estimate = msg.partition(" (")
+            if estimate and not state["told"]:  # the first extrapolation: the whole run
+                state["told"] = True
+                bar.write(estimate.rstrip(")"), file=sys.stderr)
+            if n:
+                bar.set_postfix_str(left.partition(", ")[2], refresh=False)
 
         result = evaluate_study(dataset, splits=splits, seed=seed, progress=progress,
                                 workers=workers or None)

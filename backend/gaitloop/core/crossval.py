@@ -1,10 +1,15 @@
 """Repeated random 80/20 cross-validation of the method (paper §V), in worker processes.
 
 Every split fits a scaler and a steady-state model once and the four reward models per rating
-scale S in ``levels``; compiled reward problems are cached per worker process and re-solved with
-new Parameter values (one compiled problem per S, sized for the largest training set, smaller
-ones padded). Workers are started with the ``spawn`` method: forking a process after the
-solver's threads have started can hang the child.
+scale S in ``levels``, on merged weighted rows (:func:`gaitloop.core.fitting.merge_rows`) with
+the dedicated interior-point method; reward fitters (and Clarabel's compiled fallback problem,
+one per S, sized for the largest training set, smaller ones padded) are cached per worker
+process. ``solver="clarabel", merge=False`` is the previous path (the reference). Workers are
+started with the ``spawn`` method: forking a process after the solver's threads have started
+can hang the child.
+
+Progress messages carry the time left, extrapolated from the splits done so far
+(:func:`time_left_message`).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from .model import Hyperparameters, Progress, fit_rewards, fit_steady, fitter_fo
 from .reward import RewardFitter
 from .scaling import Scaler
 
-__all__ = ["cross_validate", "default_workers", "evaluate_splits"]
+__all__ = ["cross_validate", "default_workers", "evaluate_splits", "time_left_message"]
 
 _STATE: dict[str, Any] = {}
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS")
@@ -40,8 +45,29 @@ def default_workers() -> int:
     return max(1, min(8, n))
 
 
-def _init(dataset: Dataset, hyper: Hyperparameters, levels: Sequence[int], capacity: int) -> None:
-    _STATE.update(dataset=dataset, hyper=hyper, levels=tuple(levels), fitters={}, capacity=capacity)
+def time_left_message(done: int, total: int, elapsed: float, workers: int) -> str:
+    """``"d/K splits, about T s left"``, T extrapolated from ``elapsed`` seconds for ``done``
+    splits; for the first report also the whole run's estimate (``"K splits: about E s with W
+    workers"``)."""
+    if done <= 0:
+        return f"0/{total} splits, timing the first ones"
+    rate = elapsed / done
+    left = rate * (total - done)
+    text = f"{done}/{total} splits, about {_seconds(left)} left"
+    return text + f" ({total} splits: about {_seconds(rate * total)} with {workers} worker" \
+        f"{'s' if workers != 1 else ''})"
+
+
+def _seconds(t: float) -> str:
+    return f"{t:.0f} s" if t < 120 else f"{t / 60:.1f} min"
+
+
+def _init(
+    dataset: Dataset, hyper: Hyperparameters, levels: Sequence[int], capacity: int,
+    solver: str = "ipm", merge: bool = True,
+) -> None:
+    _STATE.update(dataset=dataset, hyper=hyper, levels=tuple(levels), fitters={}, capacity=capacity,
+                  solver=solver, merge=merge)
 
 
 def evaluate_splits(
@@ -51,11 +77,16 @@ def evaluate_splits(
     levels: Sequence[int] = (3, 2),
     fitters: dict[int, RewardFitter] | None = None,
     capacity: int | None = None,
+    *,
+    solver: str = "ipm",
+    merge: bool = True,
 ) -> list[dict[str, Any]]:
     """Tables III–V for each (train, validation) split, in this process.
 
-    ``fitters`` caches compiled reward problems by S; pass the same dict across calls to reuse
-    them (each is sized for the largest training set of ``splits``; smaller ones are padded).
+    ``fitters`` caches reward fitters by S; pass the same dict across calls to reuse them (each
+    is sized for the largest training set of ``splits``; smaller ones are padded). ``solver``
+    and ``merge``: see :class:`gaitloop.core.reward.RewardFitter` and
+    :func:`gaitloop.core.fitting.fit_rewards`.
     """
     cache = {} if fitters is None else fitters
     capacity = capacity or max(len(tr) for tr, _ in splits)
@@ -68,8 +99,8 @@ def evaluate_splits(
         rewards_by_level = {}
         for S in levels:
             h = replace(hyper, levels=S)
-            fitter = fitter_for(cache, S, X.shape[2], capacity, h.eps)
-            rewards_by_level[S] = fit_rewards(X, part.ratings, h, fitter)
+            fitter = fitter_for(cache, S, X.shape[2], capacity, h.eps, solver)
+            rewards_by_level[S] = fit_rewards(X, part.ratings, h, fitter, merge=merge)
         out.append(
             split_tables(dataset, val, scaler, rewards_by_level, steady, hyper.alpha, hyper.beta)
         )
@@ -79,7 +110,7 @@ def evaluate_splits(
 def _run_chunk(chunk: list[tuple[np.ndarray, np.ndarray]]) -> list[dict[str, Any]]:
     return evaluate_splits(
         _STATE["dataset"], chunk, _STATE["hyper"], _STATE["levels"], _STATE["fitters"],
-        _STATE["capacity"],
+        _STATE["capacity"], solver=_STATE["solver"], merge=_STATE["merge"],
     )
 
 
@@ -94,6 +125,8 @@ def cross_validate(
     hyper: Hyperparameters | None = None,
     val_fraction: float = 0.2,
     chunk_size: int = 2,
+    solver: str = "ipm",
+    merge: bool = True,
 ) -> dict[str, Any]:
     """Tables III, IV and V as mean/sd over ``splits`` random condition-wise splits.
 
@@ -105,6 +138,8 @@ def cross_validate(
         workers: processes (``None``: :func:`default_workers`; ≤ 1: run in this process).
         progress: ``progress(fraction, message)`` after every finished chunk of splits.
         hyper: λ1, λ2, λ3, α, β, ε (``levels`` in it is ignored; defaults if None).
+        solver, merge: the reward fit (default: interior-point method on merged rows;
+            ``"clarabel"``, False: the reference path).
 
     Returns:
         ``{"table3": {"3"|"2": {phase|"overall": {"31"|"32"|"21": {"mean","sd","n"}}}},
@@ -124,14 +159,20 @@ def cross_validate(
     results: list[list[dict[str, Any]] | None] = [None] * len(chunks)
     done = 0
 
+    t_start = time.perf_counter()
+
     def report() -> None:
         if progress:
-            progress(done / len(all_splits), f"{done}/{len(all_splits)} splits")
+            msg = time_left_message(done, len(all_splits), time.perf_counter() - t_start, n_workers)
+            progress(done / len(all_splits), msg)
+
+    report()
 
     if n_workers <= 1:
         fitters: dict[int, RewardFitter] = {}
         for i, chunk in enumerate(chunks):
-            results[i] = evaluate_splits(dataset, chunk, hyper, levels, fitters, capacity)
+            results[i] = evaluate_splits(dataset, chunk, hyper, levels, fitters, capacity,
+                                         solver=solver, merge=merge)
             done += len(chunk)
             report()
     else:
@@ -140,7 +181,8 @@ def cross_validate(
         try:
             ctx = mp.get_context("spawn")
             with ProcessPoolExecutor(
-                n_workers, mp_context=ctx, initializer=_init, initargs=(dataset, hyper, levels, capacity)
+                n_workers, mp_context=ctx, initializer=_init,
+                initargs=(dataset, hyper, levels, capacity, solver, merge)
             ) as pool:
                 pending = {pool.submit(_run_chunk, c): i for i, c in enumerate(chunks)}
                 for k, v in saved.items():  # workers have started; restore the parent's env
@@ -173,6 +215,8 @@ def cross_validate(
         "n_rows": len(dataset),
         "n_conditions": int(np.unique(dataset.condition_keys()).size),
         "workers": n_workers,
+        "solver": solver,
+        "merge": merge,
         "seconds": round(time.perf_counter() - t0, 3),
         "hyper": hyper.to_dict(),
     }

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
+from scipy.linalg.blas import dsyrk as _syrk
 
 __all__ = ["IPM_TOL", "IpmResult", "solve_ipm"]
 
@@ -40,7 +41,8 @@ ACCEPT_TOL = 1e-6
 ``reward.SOLVER_TOL``); otherwise the status is not optimal."""
 
 _STEP = 0.99  # fraction of the step to the cone boundary
-_REFINE = 1  # iterative refinement steps per KKT solve
+_REFINE = 1  # iterative refinement steps per KKT solve of the combined direction ...
+_REFINE_BELOW = 1e-3  # ... once the relative gap is below this
 _STALL = 2  # iterations without a better iterate (once one meets ACCEPT_TOL) before stopping
 
 
@@ -76,6 +78,7 @@ class _Scaling:
     lam_l: np.ndarray  # √(s z)
     R: np.ndarray  # (n, n)
     Rinv: np.ndarray  # (n, n)
+    T: np.ndarray  # RRᵀ
     Tinv: np.ndarray  # (RRᵀ)⁻¹
     lam_s: np.ndarray  # (n,) eigenvalues of the scaled PSD point Λ
 
@@ -126,16 +129,18 @@ class _Problem:
         self.nl = 2 * self.K + 2 * self.na
         self.hl_vec = np.concatenate([self.h1, np.zeros(self.K + 2 * self.na)])
         self.hS = -eps * np.eye(n)
-        sv = np.where(off, 2.0, 1.0)
+        sv = self._sv = np.where(off, 2.0, 1.0)
         self._hp_scale = 0.5 * np.outer(sv, sv)
-        self._ii, self._ij = np.ix_(iu, iu), np.ix_(iu, ju)
-        self._ji, self._jj = np.ix_(ju, iu), np.ix_(ju, ju)
+        self._ii, self._ij = iu[:, None] * n + iu[None, :], iu[:, None] * n + ju[None, :]
+        self._ji, self._jj = ju[:, None] * n + iu[None, :], ju[:, None] * n + ju[None, :]
 
     def psd_hessian(self, T: np.ndarray) -> np.ndarray:
         """(nu, nu) matrix of u ↦ Gᵀ_psd(T Wmat(u) T): ⟨E_a, T E_b T⟩ for the basis matrices
         E_a of u, = ½ s_a s_b (T_ik T_jl + T_il T_jk) for a = (i, j), b = (k, l), s = 1 on the
         diagonal and 2 off it."""
-        return self._hp_scale * (T[self._ii] * T[self._jj] + T[self._ij] * T[self._ji])
+        t = T.reshape(-1)
+        return self._hp_scale * (t.take(self._ii) * t.take(self._jj)
+                                 + t.take(self._ij) * t.take(self._ji))
 
     # x = (θ, ξ, τ); s, z = (LP vector of length nl, symmetric (n, n) matrix)
 
@@ -161,7 +166,7 @@ class _Problem:
         z1, z2, z3, z4 = zl[:K], zl[K : 2 * K], zl[2 * K : 2 * K + na], zl[2 * K + na :]
         th = self.Phi.T @ np.bincount(self.hi, weights=-self.hy * z1, minlength=self.m)
         th[self.A] += z3 - z4
-        th[: self.nu] += Z[self.iu, self.ju] * np.where(self.off, 2.0, 1.0)
+        th[: self.nu] += Z[self.iu, self.ju] * self._sv
         return np.concatenate([th, -z1 - z2, -z3 - z4])
 
     def factor(self, sc: _Scaling) -> tuple[np.ndarray, tuple[np.ndarray, bool]]:
@@ -170,10 +175,11 @@ class _Problem:
         d = sc.d
         d1, d2, d3, d4 = d[:K], d[K : 2 * K], d[2 * K : 2 * K + na], d[2 * K + na :]
         g = np.bincount(self.hi, weights=d1 * d2 / (d1 + d2), minlength=self.m)
-        H = self.Phi.T @ (g[:, None] * self.Phi)
+        F = np.sqrt(g)[:, None] * self.Phi
+        H = _syrk(1.0, F, trans=1, lower=1)  # lower triangle of FᵀF
         H[self.A, self.A] += 4.0 * d3 * d4 / (d3 + d4)
         H[: self.nu, : self.nu] += self.psd_hessian(sc.Tinv)
-        return d, la.cho_factor(H, lower=True, check_finite=False)
+        return d, (np.linalg.cholesky(H), True)
 
     def solve(
         self, fac: tuple[np.ndarray, tuple[np.ndarray, bool]], sc: _Scaling,
@@ -183,7 +189,7 @@ class _Problem:
         steps of iterative refinement on the full system (the normal equations lose accuracy
         as the scaling grows ill-conditioned near the optimum)."""
         dx, dzl, dZ = self._solve_once(fac, sc, bx, bzl, bZ)
-        T = sc.R @ sc.R.T
+        T = sc.T
         for _ in range(refine):
             gl, gS = self.G(dx)
             ex = bx - self.GT(dzl, dZ)
@@ -224,7 +230,8 @@ def _scaling(sl: np.ndarray, zl: np.ndarray, S: np.ndarray, Z: np.ndarray) -> _S
     L1inv = la.solve_triangular(L1, np.eye(L1.shape[0]), lower=True, check_finite=False)
     R = (L1 @ Vt.T) / np.sqrt(lam)[None, :]
     Rinv = np.sqrt(lam)[:, None] * (Vt @ L1inv)
-    return _Scaling(zl / sl, np.sqrt(sl / zl), np.sqrt(sl * zl), R, Rinv, Rinv.T @ Rinv, lam)
+    return _Scaling(zl / sl, np.sqrt(sl / zl), np.sqrt(sl * zl), R, Rinv, R @ R.T, Rinv.T @ Rinv,
+                    lam)
 
 
 def _max_step_lp(lam: np.ndarray, dv: np.ndarray) -> float:
@@ -287,7 +294,7 @@ def solve_ipm(
     eye = np.eye(n)
     try:
         # initial point: least squares with W = I, then shifted into the cone (coneqp, § 4)
-        ident = _Scaling(np.ones(nl), np.ones(nl), np.ones(nl), eye, eye, eye, np.ones(n))
+        ident = _Scaling(np.ones(nl), np.ones(nl), np.ones(nl), eye, eye, eye, eye, np.ones(n))
         fac = pr.factor(ident)
         x, zl, Z = pr.solve(fac, ident, np.zeros(pr.nx), pr.hl_vec, pr.hS)
         sl, S = _shift_into_cone(-zl, -Z)
@@ -326,7 +333,7 @@ def solve_ipm(
             lam_l, lam_s = sc.lam_l, sc.lam_s
             Lam = np.diag(lam_s)
             # predictor (affine) direction: v = −λ, bz = −rz + s
-            dx, dzl, dZ = pr.solve(fac, sc, -rx, -rzl + sl, -rZ + S)
+            dx, dzl, dZ = pr.solve(fac, sc, -rx, -rzl + sl, -rZ + S, refine=0)
             dzl_t = dzl * sc.wl  # W dz, LP: √(s/z)·dz
             dZ_t = sc.R.T @ dZ @ sc.R
             dsl_t = -lam_l - dzl_t
@@ -342,7 +349,8 @@ def solve_ipm(
             vS = 2.0 * rcS / (lam_s[:, None] + lam_s[None, :])
             bzl = -(1.0 - sigma) * rzl - sc.wl * vl
             bZ = -(1.0 - sigma) * rZ - sc.R @ vS @ sc.R.T
-            dx, dzl, dZ = pr.solve(fac, sc, -(1.0 - sigma) * rx, bzl, bZ)
+            dx, dzl, dZ = pr.solve(fac, sc, -(1.0 - sigma) * rx, bzl, bZ,
+                                   refine=_REFINE if relgap < _REFINE_BELOW else 0)
             # ds from the primal equation G dx + ds = −(1 − σ) rz, so that the primal residual
             # falls exactly (through the scaling it would carry the error of an
             # ill-conditioned R)

@@ -5,6 +5,10 @@ Params: ``model_id`` (default: the active model), ``splits`` (K, default 20; the
 process of its own), ``sessions`` (override the model's training sessions). The model version's
 own hyperparameters (λ1, λ2, λ3, α, β, ε) are used, and its training snapshot says which
 data-collection sessions it was trained on, so the evaluation reproduces that model's data.
+
+Progress messages are core's (:func:`gaitloop.core.crossval.time_left_message`): after the first
+splits "d/K splits, about T s left (K splits: about E s with W workers)", so the UI shows the
+estimate of the whole run and then the time left.
 """
 
 from __future__ import annotations

@@ -84,9 +84,14 @@ def issue_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any
     return {"table3": t3, "table4": t4, "table5": t5, "meta": meta}
 
 
-def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: int | None = None) -> dict[str, Any]:
-    """Run core's cross-validation and the mean-reversion baseline; issue 4's JSON shape."""
+def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: int | None = None,
+                   solver: str = "ipm", merge: bool = True) -> dict[str, Any]:
+    """Run core's cross-validation and the mean-reversion baseline; issue 4's JSON shape.
+
+    ``progress(fraction, message)``: the messages carry the time left (core's
+    ``time_left_message``). ``solver``, ``merge``: the reward fit (core's ``cross_validate``)."""
     from gaitloop.core.evaluation import cross_validate
 
-    core = cross_validate(dataset, splits=splits, seed=seed, progress=progress, workers=workers)
+    core = cross_validate(dataset, splits=splits, seed=seed, progress=progress, workers=workers,
+                          solver=solver, merge=merge)
     return issue_shape(core, mean_reversion_table5(dataset, splits, seed))
