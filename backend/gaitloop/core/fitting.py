@@ -62,9 +62,13 @@ def merge_rows(
 
 def fitter_for(
     cache: dict[int, RewardFitter], levels: int, n_features: int, n_rows: int, eps: float,
-    solver: str = "ipm",
+    solver: str | None = None,
 ) -> RewardFitter:
-    """A reward fitter for S = ``levels`` with room for ``n_rows`` (cached by S)."""
+    """A reward fitter for S = ``levels`` with room for ``n_rows`` (cached by S; ``solver``
+    None: ``reward.DEFAULT_SOLVER``)."""
+    from . import reward
+
+    solver = reward.DEFAULT_SOLVER if solver is None else solver
     f = cache.get(levels)
     if (f is None or f.capacity < n_rows or f.eps != eps or f.n_features != n_features
             or f.solver != solver):

@@ -27,6 +27,7 @@ rows can be passed once with their count (:func:`gaitloop.core.fitting.merge_row
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,6 +43,7 @@ except ImportError:  # pragma: no cover - not installed
     ThreadpoolController = None
 
 __all__ = [
+    "DEFAULT_SOLVER",
     "MIN_SAMPLES",
     "SOLVERS",
     "SOLVER_OPTIONS",
@@ -88,17 +90,39 @@ SOLVERS = ("ipm", "clarabel")
 """``RewardFitter`` solvers: the dedicated interior-point method with Clarabel as the fallback,
 or Clarabel only."""
 
-_BLAS: list[object] = []  # a lazily created ThreadpoolController (or None)
+DEFAULT_SOLVER = "ipm"
+"""The solver of a ``RewardFitter`` built without one (benchmarks set "clarabel" to time the
+reference path through the same callers)."""
 
 
-def _single_blas_thread():  # type: ignore[no-untyped-def]
-    """Context limiting BLAS to one thread (a no-op without threadpoolctl)."""
-    import contextlib
+class _SingleBlasThread:
+    """Context limiting BLAS to one thread while any fit runs (threads share one count, so
+    the first to enter limits and the last to leave restores); a no-op without threadpoolctl.
+    Multithreaded BLAS only slows the small dense products of the fast path down."""
 
-    if not _BLAS:
-        _BLAS.append(ThreadpoolController() if ThreadpoolController is not None else None)
-    ctl = _BLAS[0]
-    return contextlib.nullcontext() if ctl is None else ctl.limit(limits=1, user_api="blas")
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._depth = 0
+        self._ctl: Any = None
+        self._limit: Any = None
+
+    def __enter__(self) -> None:
+        with self._lock:
+            if self._depth == 0 and ThreadpoolController is not None:
+                if self._ctl is None:
+                    self._ctl = ThreadpoolController()
+                self._limit = self._ctl.limit(limits=1, user_api="blas")
+            self._depth += 1
+
+    def __exit__(self, *exc: object) -> None:
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0 and self._limit is not None:
+                self._limit.restore_original_limits()
+                self._limit = None
+
+
+_single_blas_thread = _SingleBlasThread()
 
 
 class RewardFitError(ValueError):
@@ -249,12 +273,14 @@ class RewardFitter:
     """
 
     def __init__(
-        self, n_features: int, levels: int, capacity: int, eps: float = 1e-6, solver: str = "ipm"
+        self, n_features: int, levels: int, capacity: int, eps: float = 1e-6,
+        solver: str | None = None,
     ) -> None:
         if levels not in (2, 3):
             raise RewardFitError(f"levels must be 2 or 3, got {levels!r}")
         if not eps > 0:
             raise RewardFitError(f"eps must be > 0, got {eps!r}")
+        solver = DEFAULT_SOLVER if solver is None else solver
         if solver not in SOLVERS:
             raise RewardFitError(f"solver must be one of {SOLVERS}, got {solver!r}")
         self.n_features, self.levels, self.capacity = int(n_features), levels, int(capacity)
@@ -328,7 +354,7 @@ class RewardFitter:
             raise RewardFitError(f"weights must be (N,) = ({N},) finite and ≥ 0, got shape {c.shape}")
         W = None
         if self.solver == "ipm":
-            with _single_blas_thread():
+            with _single_blas_thread:
                 res = solve_ipm(X, mapped, c, levels=self.levels, l1_quadratic=float(l1_quadratic),
                                 l1_linear=float(l1_linear), eps=self.eps)
             if res.status == "optimal":
@@ -399,7 +425,7 @@ def fit_reward_model(
     l1_linear: float,
     eps: float = 1e-6,
     weights: np.ndarray | None = None,
-    solver: str = "ipm",
+    solver: str | None = None,
 ) -> RewardModel:
     """Fit one phase's reward model by eq. (5).
 
@@ -411,7 +437,8 @@ def fit_reward_model(
         l1_linear: λ2 ≥ 0 (L1 of w).
         eps: ε > 0, W ⪯ −εI.
         weights: sample weights c_i ≥ 0, shape (N,) (None: all 1).
-        solver: ``"ipm"`` (dedicated method, Clarabel as fallback) or ``"clarabel"``.
+        solver: ``"ipm"`` (dedicated method, Clarabel as fallback) or ``"clarabel"``
+            (None: :data:`DEFAULT_SOLVER`).
 
     Returns:
         The fitted :class:`RewardModel`.
