@@ -2,6 +2,14 @@
 
 Run:  .venv/bin/python bench/bench_core.py            (≈ 1 min; cross-validation extrapolated)
       .venv/bin/python bench/bench_core.py --cv 500   (adds the full paper-scale run, ≈ 3 min)
+      .venv/bin/python bench/bench_core.py --evaluate 500 [--data DIR] [--workers 2]
+          the researcher's command on the real study shape (16 subjects × 32 conditions × 2
+          raters; simulated unless --data names a tidy study): per-fit times of the fast path,
+          the compiled cvxpy problem and Clarabel called directly, interleaved; retraining
+          everything (4 phases + steady state + forward bundle); then `gaitloop evaluate`'s
+          function with 500 splits × 4 phases × S ∈ {3, 2} + Tables III–V, new path and the
+          previous one (Clarabel, unmerged rows) one after the other, with the load average
+          before and after each (≈ 10 min under load)
 
 Targets (issue 3, N = 512, n = 12, this 2-core machine):
   reward fit S=3 ≤ 0.10 s median and ≤ 1.5 × direct Clarabel on hand-built conic data;
@@ -22,6 +30,7 @@ from collections.abc import Callable
 import cvxpy as cp
 import numpy as np
 
+from gaitloop.core import reward as reward_mod
 from gaitloop.core.crossval import cross_validate, default_workers, evaluate_splits
 from gaitloop.core.evaluation import make_splits
 from gaitloop.core.features import extract_features
@@ -73,7 +82,7 @@ def bench_reward(repeat: int) -> dict[str, float]:
     X, r = reward_data()
     out: dict[str, float] = {}
     for S in (3, 2):
-        fitter = RewardFitter(12, S, len(X))
+        fitter = RewardFitter(12, S, len(X), solver="clarabel")
         fitter.fit(X, r, l1_quadratic=L1Q, l1_linear=L1L)  # compile + first solve
         cvx, direct = [], []
         for _ in range(repeat):  # interleaved so both see the same machine load
@@ -90,7 +99,7 @@ def bench_reward(repeat: int) -> dict[str, float]:
     t = time.perf_counter()
     ref = straightforward_fit(X, r, 3)
     out["reward_S3_straightforward"] = time.perf_counter() - t
-    fast = RewardFitter(12, 3, len(X)).fit(X, r, l1_quadratic=L1Q, l1_linear=L1L)
+    fast = RewardFitter(12, 3, len(X), solver="clarabel").fit(X, r, l1_quadratic=L1Q, l1_linear=L1L)
     out["objective_rel_diff_vs_straightforward"] = abs(fast.objective - ref) / abs(ref)
     # conic data building alone (part of the direct time)
     out["direct_build_only"] = median_time(
@@ -123,11 +132,155 @@ def progress_bar(fraction: float, message: str) -> None:
     sys.stderr.flush()
 
 
+def load_avg() -> str:
+    try:
+        return "/".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+def real_study(data: str | None):  # type: ignore[no-untyped-def]
+    """The study as `gaitloop evaluate --data` loads it (simulated 16 × 32 × 2 if no DIR)."""
+    import tempfile
+    from pathlib import Path
+
+    from gaitloop.cli.sim import _load_dataset
+
+    if data:
+        return _load_dataset(Path(data))
+    from gaitloop.services.tidy import write_tidy
+    from gaitloop.sim.study import simulate_study, study_tables
+
+    out = Path(tempfile.mkdtemp(prefix="bench_core_study_"))
+    write_tidy(out, study_tables(simulate_study(16, 0, 2)))
+    return _load_dataset(out)
+
+
+def bench_fits_real(ds, repeat: int) -> None:  # type: ignore[no-untyped-def]
+    """Per fit on one split's training rows: fast path (merged rows, interior-point method),
+    the compiled cvxpy problem (Clarabel, unmerged) and Clarabel on hand-built data, interleaved."""
+    from gaitloop.core.fitting import merge_rows
+    from gaitloop.core.scaling import Scaler
+
+    train, _ = make_splits(ds, 1, seed=0)[0]
+    part = ds.subset(train)
+    X = Scaler.fit(part.features).transform(part.features)
+    h = Hyperparameters()
+    lq, ll = h.l1_quadratic, h.l1_linear
+    print(f"\nreward fit on a training split of the real shape: N = {len(train)} rows, n = 12, "
+          f"λ1 = {lq}, λ2 = {ll}; medians over 4 phases × {repeat} interleaved runs")
+    for S in (3, 2):
+        fast = RewardFitter(12, S, len(train), solver="ipm")
+        old = RewardFitter(12, S, len(train), solver="clarabel")
+        old.fit(X[:, 0], part.ratings[:, 0], l1_quadratic=lq, l1_linear=ll)  # compile
+        t_new, t_old, t_dir, worst, rows = [], [], [], 0.0, []
+        for _ in range(repeat):
+            for j in range(4):
+                x, r = X[:, j], part.ratings[:, j]
+                t = time.perf_counter()
+                xm, rm, cm = merge_rows(x, r, S)
+                a = fast.fit(xm, rm, l1_quadratic=lq, l1_linear=ll, weights=cm)
+                t_new.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                old.fit(x, r, l1_quadratic=lq, l1_linear=ll)
+                t_old.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                d = solve_conic(x, r, levels=S, l1_quadratic=lq, l1_linear=ll)
+                t_dir.append(time.perf_counter() - t)
+                worst = max(worst, (a.objective - d.objective) / abs(d.objective))
+                rows.append(len(xm))
+        n, o, d = (statistics.median(v) for v in (t_new, t_old, t_dir))
+        print(f"  S={S}: fast {n * 1e3:6.1f} ms ({int(np.median(rows))} merged rows) | compiled "
+              f"cvxpy {o * 1e3:6.1f} ms | direct Clarabel {d * 1e3:6.1f} ms | fast/direct "
+              f"{n / d:4.2f}, cvxpy/direct {o / d:4.2f} | objective fast − direct ≤ "
+              f"{worst:+.1e} (relative) | fallbacks {fast.fallbacks} | load {load_avg()}")
+
+
+def bench_retrain(ds, repeat: int) -> None:  # type: ignore[no-untyped-def]
+    """train_model + train_forward on all rows, fast path then Clarabel fits (each first run
+    not counted: it compiles; the training job's process keeps train_model's compiled problems,
+    train_forward compiles its own on every call, as in the job)."""
+    from gaitloop.core.forward import train_forward
+
+    times: dict[str, list[float]] = {"ipm": [], "clarabel": []}
+    parts: dict[str, list[tuple[float, float]]] = {"ipm": [], "clarabel": []}
+    for solver, runs in times.items():
+        reward_mod.DEFAULT_SOLVER = solver
+        try:
+            for k in range(repeat + 1):
+                t = time.perf_counter()
+                m = train_model(ds)
+                t1 = time.perf_counter()
+                train_forward(ds, m)
+                t2 = time.perf_counter()
+                if k:
+                    runs.append(t2 - t)
+                    parts[solver].append((t1 - t, t2 - t1))
+        finally:
+            reward_mod.DEFAULT_SOLVER = "ipm"
+    print(f"\nretrain everything (4 phases + steady state + forward bundle of 8 members), "
+          f"N = {len(ds)}, median of {repeat} (load {load_avg()}):")
+    for solver, label in (("ipm", "fast path"), ("clarabel", "Clarabel fits")):
+        med = statistics.median(times[solver])
+        a = statistics.median(p[0] for p in parts[solver])
+        b = statistics.median(p[1] for p in parts[solver])
+        print(f"  {label:13s} {med:.2f} s (train_model {a:.2f} s + train_forward {b:.2f} s)"
+              + (" (target ≤ 2 s)" if solver == "ipm" else ""))
+    print(f"  ratio {statistics.median(times['clarabel']) / statistics.median(times['ipm']):.2f}")
+
+
+def bench_evaluate(ds, splits: int, workers: int, old_splits: int) -> None:  # type: ignore[no-untyped-def]
+    """`gaitloop evaluate`'s function, new path then the previous one, same splits."""
+    from gaitloop.sim.evaluation import evaluate_study
+
+    print(f"\ngaitloop evaluate: {len(ds)} rows, {np.unique(ds.condition_keys()).size} conditions, "
+          f"{workers} workers, 4 phases × S ∈ {{3, 2}} + Tables III–V + mean reversion")
+    walls = {}
+    c1 = {}
+    for label, solver, merge, k in (("new", "ipm", True, splits),
+                                    ("old", "clarabel", False, old_splits)):
+        before = load_avg()
+        t = time.perf_counter()
+        out = evaluate_study(ds, splits=k, seed=0, workers=workers, progress=progress_bar,
+                             solver=solver, merge=merge)
+        wall = time.perf_counter() - t
+        walls[label] = wall * splits / k
+        c1[label] = out["table5"]["S2"]["overall"]["c1"]
+        print(f"  {label} ({solver}{', merged rows' if merge else ''}): {k} splits in {wall:.1f} s"
+              + (f" (→ {splits} splits ≈ {walls[label]:.0f} s)" if k != splits else "")
+              + f" | load before {before}, after {load_avg()}"
+              + (" | target ≤ 60 s" if label == "new" else ""))
+    print(f"  ratio old/new {walls['old'] / walls['new']:.2f}; Table V overall C1 (S=2): "
+          f"new {c1['new'][0]:.2f} ± {c1['new'][1]:.2f} %, old {c1['old'][0]:.2f} ± {c1['old'][1]:.2f} %")
+
+
+def main_evaluate(args: argparse.Namespace) -> None:
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"Python {platform.python_version()}, numpy {np.__version__}, cvxpy {cp.__version__}")
+    print(f"load average at start: {load_avg()}")
+    ds = real_study(args.data)
+    bench_fits_real(ds, max(1, args.repeat // 2))
+    bench_retrain(ds, 3)
+    bench_evaluate(ds, args.evaluate, args.workers, args.old_splits or args.evaluate)
+    print(f"load average at end: {load_avg()}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=7, help="repetitions per timing (median)")
     ap.add_argument("--cv", type=int, default=20, help="cross-validation splits to run (500 = paper)")
+    ap.add_argument("--evaluate", type=int, default=0,
+                    help="splits of the real-shape `gaitloop evaluate` benchmark (500 = paper); "
+                         "runs that benchmark instead of the others")
+    ap.add_argument("--old-splits", type=int, default=0,
+                    help="splits of the previous path's run (default: the same; fewer are "
+                         "extrapolated)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes for --evaluate")
+    ap.add_argument("--data", default=None, help="tidy study for --evaluate (default: simulate)")
     args = ap.parse_args()
+    if args.evaluate:
+        main_evaluate(args)
+        return
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}, numpy {np.__version__}, cvxpy {cp.__version__}")
@@ -140,7 +293,7 @@ def main() -> None:
     print("\nreward fit, N = 512, n = 12 (median of", args.repeat, "interleaved runs)")
     for S in (3, 2):
         a, b = res[f"reward_S{S}_cvxpy"], res[f"reward_S{S}_direct"]
-        print(f"  S={S}: cvxpy+Parameters {a * 1e3:7.1f} ms | direct Clarabel {b * 1e3:7.1f} ms"
+        print(f"  S={S}: compiled cvxpy {a * 1e3:7.1f} ms | direct Clarabel {b * 1e3:7.1f} ms"
               f" | ratio {a / b:4.2f} (target ≤ 1.5)" + (" | target ≤ 100 ms" if S == 3 else ""))
     print(f"  straightforward cvxpy model, S=3, one run: {res['reward_S3_straightforward']:.2f} s"
           f" = {res['reward_S3_straightforward'] / res['reward_S3_cvxpy']:.0f} × compact;"

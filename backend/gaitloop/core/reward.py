@@ -96,30 +96,26 @@ reference path through the same callers)."""
 
 
 class _SingleBlasThread:
-    """Context limiting BLAS to one thread while any fit runs (threads share one count, so
-    the first to enter limits and the last to leave restores); a no-op without threadpoolctl.
-    Multithreaded BLAS only slows the small dense products of the fast path down."""
+    """Context for one fast-path fit: one fit at a time per process, and BLAS limited to one
+    thread for the rest of the process from the first fit on (threadpoolctl; a no-op without
+    it). The interior-point method is many small numpy operations: multithreaded BLAS only
+    slows its small dense products down, and switching OpenBLAS's thread count back and forth
+    around every fit made fits on a training thread 3–5× slower (measured). Two fits on two
+    threads of one process would only hand the interpreter lock back and forth."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._depth = 0
-        self._ctl: Any = None
-        self._limit: Any = None
+        self._limited = False
 
     def __enter__(self) -> None:
-        with self._lock:
-            if self._depth == 0 and ThreadpoolController is not None:
-                if self._ctl is None:
-                    self._ctl = ThreadpoolController()
-                self._limit = self._ctl.limit(limits=1, user_api="blas")
-            self._depth += 1
+        self._lock.acquire()
+        if not self._limited:
+            self._limited = True
+            if ThreadpoolController is not None:
+                ThreadpoolController().limit(limits=1, user_api="blas")
 
     def __exit__(self, *exc: object) -> None:
-        with self._lock:
-            self._depth -= 1
-            if self._depth == 0 and self._limit is not None:
-                self._limit.restore_original_limits()
-                self._limit = None
+        self._lock.release()
 
 
 _single_blas_thread = _SingleBlasThread()
