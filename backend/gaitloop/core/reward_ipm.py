@@ -340,7 +340,10 @@ def solve_ipm(
             dS_t = -Lam - dZ_t
             a_aff = min(1.0, _max_step_lp(lam_l, dsl_t), _max_step_lp(lam_l, dzl_t),
                         _max_step_psd(lam_s, dS_t), _max_step_psd(lam_s, dZ_t))
-            sigma = (1.0 - a_aff) ** 3
+            # Mehrotra's centring: σ = (μ_aff / μ)³ at the affine step's end point
+            mu_aff = (float((lam_l + a_aff * dsl_t) @ (lam_l + a_aff * dzl_t))
+                      + float(np.sum((Lam + a_aff * dS_t) * (Lam + a_aff * dZ_t)))) / nu_deg
+            sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
             # corrector: rc = −λ∘λ − Δs̃∘Δz̃ + σμe, v = λ ⋄ rc
             rcl = -lam_l * lam_l - dsl_t * dzl_t + sigma * mu
             P = dS_t @ dZ_t

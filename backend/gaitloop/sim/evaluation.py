@@ -90,8 +90,14 @@ def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: i
 
     ``progress(fraction, message)``: the messages carry the time left (core's
     ``time_left_message``). ``solver``, ``merge``: the reward fit (core's ``cross_validate``)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from gaitloop.core.evaluation import cross_validate
 
-    core = cross_validate(dataset, splits=splits, seed=seed, progress=progress, workers=workers,
-                          solver=solver, merge=merge)
-    return issue_shape(core, mean_reversion_table5(dataset, splits, seed))
+    # the baseline runs on a thread of this process while the workers cross-validate (it needs
+    # ≈ 25 ms of CPU per split: 12 s for 500 splits if it ran afterwards)
+    with ThreadPoolExecutor(1) as pool:
+        baseline = pool.submit(mean_reversion_table5, dataset, splits, seed)
+        core = cross_validate(dataset, splits=splits, seed=seed, progress=progress,
+                              workers=workers, solver=solver, merge=merge)
+        return issue_shape(core, baseline.result())
