@@ -11,19 +11,12 @@ import numpy as np
 from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session, defer
 
-from gaitloop.core.control import (
-    MeanReversionRecommender,
-    PaperRecommender,
-    RandomRecommender,
-    Recommendation,
-    Recommender,
-    StepContext,
-    Visit,
-)
+from gaitloop.core.control import Recommendation, Recommender, StepContext, Visit
 from gaitloop.core.model import TrainedModel
 from gaitloop.core.phases import PHASES
 from gaitloop.core.protocol import READS_RATINGS
 from gaitloop.core.settings import as_array
+from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender, RandomRecommender
 from gaitloop.db.models import (
     Condition,
     ModelVersion,
