@@ -30,6 +30,7 @@ from gaitloop.db.models import (
     TrialStep,
 )
 from gaitloop.services import audit, events
+from gaitloop.services.recommenders import load_model
 from gaitloop.services.subjects import bounds_of
 
 __all__ = [
@@ -117,6 +118,12 @@ def start_trial(
         raise TrialError(422, "invalid",
                          f"model version {model.version} has no forward model: choose the paper "
                          "strategy, or train a version with the forward strategy", "strategy")
+    try:
+        load_model(model)  # parsed once per process; a stored format this version cannot read
+    except ValueError as exc:
+        raise TrialError(409, "model_outdated",
+                         f"model version {model.version} cannot be used ({exc}); a researcher "
+                         "must train a new version", "model_id") from None
     adapted = _validated(subject, initial_settings)
     visit = StudySession(
         subject_id=subject.id, kind="closed_loop", operator_id=getattr(actor, "user_id", None),
