@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as la
 from scipy.linalg.blas import dsyrk as _syrk
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotrs as _potrs
 
 __all__ = ["IPM_TOL", "IpmResult", "solve_ipm"]
 
@@ -100,7 +102,7 @@ class _Problem:
         off = iu != ju
         self.off = off
         q = Xu[:, iu] * Xu[:, ju] * np.where(off, 2.0, 1.0)
-        self.Phi = np.hstack([0.5 * q, Xu, np.ones((m, 1))])
+        self.Phi = np.asfortranarray(np.hstack([0.5 * q, Xu, np.ones((m, 1))]))
         p = self.p = self.Phi.shape[1]
         # hinge rows: one per (distinct row, threshold, label), weights summed
         L = levels - 1
@@ -169,20 +171,24 @@ class _Problem:
         th[: self.nu] += Z[self.iu, self.ju] * self._sv
         return np.concatenate([th, -z1 - z2, -z3 - z4])
 
-    def factor(self, sc: _Scaling) -> tuple[np.ndarray, tuple[np.ndarray, bool]]:
+    def factor(self, sc: _Scaling) -> _Factor:
         """Factorise the reduced normal matrix Gᵀ D G on θ (D = (WᵀW)⁻¹)."""
         K, na = self.K, self.na
         d = sc.d
         d1, d2, d3, d4 = d[:K], d[K : 2 * K], d[2 * K : 2 * K + na], d[2 * K + na :]
-        g = np.bincount(self.hi, weights=d1 * d2 / (d1 + d2), minlength=self.m)
-        F = np.sqrt(g)[:, None] * self.Phi
+        e12, e34 = d1 + d2, d3 + d4
+        g = np.bincount(self.hi, weights=d1 * d2 / e12, minlength=self.m)
+        F = np.sqrt(g)[:, None] * self.Phi  # Fortran order, as syrk wants it
         H = _syrk(1.0, F, trans=1, lower=1)  # lower triangle of FᵀF
-        H[self.A, self.A] += 4.0 * d3 * d4 / (d3 + d4)
+        H[self.A, self.A] += 4.0 * d3 * d4 / e34
         H[: self.nu, : self.nu] += self.psd_hessian(sc.Tinv)
-        return d, (np.linalg.cholesky(H), True)
+        L, info = _potrf(H, lower=1, clean=0, overwrite_a=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"normal matrix not positive definite (potrf info {info})")
+        return _Factor(d, L, d1, d2, d3, d4, e12, e34, d4 - d3)
 
     def solve(
-        self, fac: tuple[np.ndarray, tuple[np.ndarray, bool]], sc: _Scaling,
+        self, fac: _Factor, sc: _Scaling,
         bx: np.ndarray, bzl: np.ndarray, bZ: np.ndarray, refine: int = _REFINE,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Solve [0 Gᵀ; G −WᵀW] [dx; dz] = [bx; bz] → (dx, dz LP part, dZ), with ``refine``
@@ -193,34 +199,51 @@ class _Problem:
         for _ in range(refine):
             gl, gS = self.G(dx)
             ex = bx - self.GT(dzl, dZ)
-            ezl = bzl - (gl - dzl / fac[0])
+            ezl = bzl - (gl - dzl / fac.d)
             ezS = bZ - (gS - T @ dZ @ T)
             cx, czl, cZ = self._solve_once(fac, sc, ex, ezl, 0.5 * (ezS + ezS.T))
             dx, dzl, dZ = dx + cx, dzl + czl, dZ + cZ
         return dx, dzl, dZ
 
     def _solve_once(
-        self, fac: tuple[np.ndarray, tuple[np.ndarray, bool]], sc: _Scaling,
-        bx: np.ndarray, bzl: np.ndarray, bZ: np.ndarray,
+        self, fac: _Factor, sc: _Scaling, bx: np.ndarray, bzl: np.ndarray, bZ: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        d, cf = fac
-        K, na = self.K, self.na
-        d1, d2, d3, d4 = d[:K], d[K : 2 * K], d[2 * K : 2 * K + na], d[2 * K + na :]
-        r = bx + self.GT(d * bzl, sc.Tinv @ bZ @ sc.Tinv)
-        rth, rxi, rtau = self.split(r)
-        e12, e34 = d1 + d2, d3 + d4
-        rth = rth - self.Phi.T @ np.bincount(self.hi, weights=d1 * self.hy * rxi / e12,
-                                             minlength=self.m)
-        rth[self.A] -= (d4 - d3) * rtau / e34
-        dth = la.cho_solve(cf, rth, check_finite=False)
-        rho = self.Phi @ dth
-        dxi = (rxi - d1 * self.hy * rho[self.hi]) / e12
-        dtau = (rtau - (d4 - d3) * dth[self.A]) / e34
-        dx = np.concatenate([dth, dxi, dtau])
-        gl, gS = self.G(dx)
-        dzl = d * (gl - bzl)
-        dZ = sc.Tinv @ (gS - bZ) @ sc.Tinv
-        return dx, dzl, 0.5 * (dZ + dZ.T)
+        """One block-elimination solve (bx = Gᵀ dz, bz = G dx − WᵀW dz, written out)."""
+        K, na, p = self.K, self.na, self.p
+        d1, d2, d3, d4 = fac.d1, fac.d2, fac.d3, fac.d4
+        bz1, bz2 = bzl[:K], bzl[K : 2 * K]
+        bz3, bz4 = bzl[2 * K : 2 * K + na], bzl[2 * K + na :]
+        Tinv = sc.Tinv
+        rxi = bx[p : p + K] - d1 * bz1 - d2 * bz2
+        rtau = bx[p + K :] - d3 * bz3 - d4 * bz4
+        rth = bx[:p] + self.Phi.T @ np.bincount(
+            self.hi, weights=-self.hy * d1 * (bz1 + rxi / fac.e12), minlength=self.m)
+        rth[self.A] += d3 * bz3 - d4 * bz4 - fac.d43 * rtau / fac.e34
+        rth[: self.nu] += (Tinv @ bZ @ Tinv)[self.iu, self.ju] * self._sv
+        dth, _ = _potrs(fac.L, rth, lower=1)
+        rh = (self.Phi @ dth)[self.hi]
+        dxi = (rxi - d1 * self.hy * rh) / fac.e12
+        thA = dth[self.A]
+        dtau = (rtau - fac.d43 * thA) / fac.e34
+        dzl = np.concatenate([d1 * (-self.hy * rh - dxi - bz1), d2 * (-dxi - bz2),
+                              d3 * (thA - dtau - bz3), d4 * (-thA - dtau - bz4)])
+        dZ = Tinv @ (self.wmat(dth[: self.nu]) - bZ) @ Tinv
+        return np.concatenate([dth, dxi, dtau]), dzl, 0.5 * (dZ + dZ.T)
+
+
+@dataclass
+class _Factor:
+    """The factorised reduced normal matrix and the LP scaling blocks it was built from."""
+
+    d: np.ndarray  # z/s, all LP blocks
+    L: np.ndarray  # lower Cholesky factor of the (p, p) reduced matrix
+    d1: np.ndarray
+    d2: np.ndarray
+    d3: np.ndarray
+    d4: np.ndarray
+    e12: np.ndarray  # d1 + d2
+    e34: np.ndarray  # d3 + d4
+    d43: np.ndarray  # d4 − d3
 
 
 def _scaling(sl: np.ndarray, zl: np.ndarray, S: np.ndarray, Z: np.ndarray) -> _Scaling:
@@ -234,16 +257,14 @@ def _scaling(sl: np.ndarray, zl: np.ndarray, S: np.ndarray, Z: np.ndarray) -> _S
                     lam)
 
 
-def _max_step_lp(lam: np.ndarray, dv: np.ndarray) -> float:
-    ratio = dv / lam
-    lo = ratio.min() if ratio.size else 0.0
-    return np.inf if lo >= 0 else -1.0 / lo
-
-
-def _max_step_psd(lam: np.ndarray, dV: np.ndarray) -> float:
-    isq = 1.0 / np.sqrt(lam)
-    M = isq[:, None] * dV * isq[None, :]
-    lo = np.linalg.eigvalsh(0.5 * (M + M.T))[0]
+def _max_step(lam_l: np.ndarray, lam_s: np.ndarray, dl1: np.ndarray, dl2: np.ndarray,
+              dS1: np.ndarray, dS2: np.ndarray) -> float:
+    """Largest α with λ + α·d in the cone for the two directions (d_l1, d_S1), (d_l2, d_S2) in
+    scaled coordinates (∞ if unbounded)."""
+    lo = min(float((dl1 / lam_l).min(initial=0.0)), float((dl2 / lam_l).min(initial=0.0)))
+    isq = 1.0 / np.sqrt(lam_s)
+    M = np.stack([dS1, dS2]) * (isq[:, None] * isq[None, :])
+    lo = min(lo, float(np.linalg.eigvalsh(0.5 * (M + M.transpose(0, 2, 1)))[:, 0].min()))
     return np.inf if lo >= 0 else -1.0 / lo
 
 
@@ -338,8 +359,7 @@ def solve_ipm(
             dZ_t = sc.R.T @ dZ @ sc.R
             dsl_t = -lam_l - dzl_t
             dS_t = -Lam - dZ_t
-            a_aff = min(1.0, _max_step_lp(lam_l, dsl_t), _max_step_lp(lam_l, dzl_t),
-                        _max_step_psd(lam_s, dS_t), _max_step_psd(lam_s, dZ_t))
+            a_aff = min(1.0, _max_step(lam_l, lam_s, dsl_t, dzl_t, dS_t, dZ_t))
             # Mehrotra's centring: σ = (μ_aff / μ)³ at the affine step's end point
             mu_aff = (float((lam_l + a_aff * dsl_t) @ (lam_l + a_aff * dzl_t))
                       + float(np.sum((Lam + a_aff * dS_t) * (Lam + a_aff * dZ_t)))) / nu_deg
@@ -364,8 +384,7 @@ def solve_ipm(
             dZ_t = sc.R.T @ dZ @ sc.R
             dsl_t = dsl / sc.wl
             dS_t = sc.Rinv @ dS @ sc.Rinv.T
-            alpha = min(1.0, _STEP * min(_max_step_lp(lam_l, dsl_t), _max_step_lp(lam_l, dzl_t),
-                                         _max_step_psd(lam_s, dS_t), _max_step_psd(lam_s, dZ_t)))
+            alpha = min(1.0, _STEP * _max_step(lam_l, lam_s, dsl_t, dzl_t, dS_t, dZ_t))
         except (np.linalg.LinAlgError, la.LinAlgError, FloatingPointError):
             status = "numerical"
             break
