@@ -49,11 +49,13 @@ class ForwardConfig:
             visits (0: all of them).
         posterior_sd: prior sd (grid steps) of the IPG posterior given the trial's ratings.
         patience: stop ("no_improvement") once this many rated walks in a row have not raised
-            the ratings sum above its best so far in the trial; None: never. None ships:
-            chosen by the highest reached share on the training subjects' development folds
-            (``gaitloop simulate tune --grid patience=none,3,4,5,6 --subjects 16`` on a
-            40-subject multi_deviation study: 91.2 % of 160 trials reached without patience,
-            68–81 % with k = 3…6, which stop earlier with fewer adaptations).
+            the ratings sum above its best so far in the trial; None: never. 12 ships: a live
+            trial has no cap on adaptations, so without this stop a trial that does not reach
+            a physiological gait never stops. On the training subjects' development folds
+            (``gaitloop simulate tune --data STUDY --grid patience=none,3,4,5,6,8,10,12
+            --subjects 16`` on the 40-subject multi_deviation study of docs/recommender.md)
+            k = 3…6 reached 68–81 % of 160 trials, k = 12 88.8 %, no stop 91.2 %; of the
+            values with a stop, 12 reached most.
     """
 
     margin: float = 0.1
@@ -71,7 +73,7 @@ class ForwardConfig:
     target_tol: float = 0.5
     ipg_pool: int = 2
     posterior_sd: float = 0.5
-    patience: int | None = None
+    patience: int | None = 12
 
     def __post_init__(self) -> None:
         for name in ("margin", "min_gain", "min_gain_rated"):
