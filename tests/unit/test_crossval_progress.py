@@ -14,9 +14,10 @@ from gaitloop.core.synthetic import synthetic_study
 
 def test_time_left_message() -> None:
     assert time_left_message(0, 500, 0.0, 2) == "0/500 splits, timing the first ones"
-    msg = time_left_message(100, 500, 10.0, 2)
-    assert msg == "100/500 splits, about 40 s left (500 splits: about 50 s with 2 workers)"
-    msg = time_left_message(10, 500, 5.0, 1)
+    assert time_left_message(100, 500, 10.0, 2) == "100/500 splits, about 40 s left"
+    msg = time_left_message(100, 500, 12.0, 2, rate=0.1)
+    assert msg == "100/500 splits, about 40 s left (500 splits: about 52 s with 2 workers)"
+    msg = time_left_message(10, 500, 5.0, 1, rate=0.5)
     assert msg == "10/500 splits, about 4.1 min left (500 splits: about 4.2 min with 1 worker)"
 
 
@@ -27,7 +28,10 @@ def test_cross_validate_reports_time_left() -> None:
                          chunk_size=1)
     assert seen[0] == (0.0, "0/4 splits, timing the first ones")
     assert [f for f, _ in seen] == [0.0, 0.25, 0.5, 0.75, 1.0]
-    assert all(" s left (4 splits: about " in m for _, m in seen[1:])
+    assert all(" s left" in m for _, m in seen[1:])
+    # the whole run's estimate once a rate after the first chunk is known (1 worker: 2 splits)
+    assert "(4 splits: about " not in seen[1][1] and "(4 splits: about " not in seen[2][1]
+    assert all("(4 splits: about " in m and m.endswith("with 1 worker)") for _, m in seen[3:])
     assert out["solver"] == "ipm" and out["merge"] is True
 
 

@@ -8,8 +8,8 @@ process. ``solver="clarabel", merge=False`` is the previous path (the reference)
 started with the ``spawn`` method: forking a process after the solver's threads have started
 can hang the child.
 
-Progress messages carry the time left, extrapolated from the splits done so far
-(:func:`time_left_message`).
+Progress messages carry the time left, extrapolated from the splits done so far, and once the
+run is under way the whole run's estimate (:func:`time_left_message`).
 """
 
 from __future__ import annotations
@@ -45,16 +45,21 @@ def default_workers() -> int:
     return max(1, min(8, n))
 
 
-def time_left_message(done: int, total: int, elapsed: float, workers: int) -> str:
-    """``"d/K splits, about T s left"``, T extrapolated from ``elapsed`` seconds for ``done``
-    splits; for the first report also the whole run's estimate (``"K splits: about E s with W
-    workers"``)."""
+def time_left_message(
+    done: int, total: int, elapsed: float, workers: int, rate: float | None = None
+) -> str:
+    """``"d/K splits, about T s left"`` after ``elapsed`` seconds for ``done`` splits.
+
+    ``rate``: seconds per split measured once the run is under way (without the workers'
+    start-up); with it the message adds the whole run's estimate, elapsed + time left
+    (``" (K splits: about E s with W workers)"``). Without it T = elapsed / done per split."""
     if done <= 0:
         return f"0/{total} splits, timing the first ones"
-    rate = elapsed / done
-    left = rate * (total - done)
+    left = (elapsed / done if rate is None else rate) * (total - done)
     text = f"{done}/{total} splits, about {_seconds(left)} left"
-    return text + f" ({total} splits: about {_seconds(rate * total)} with {workers} worker" \
+    if rate is None:
+        return text
+    return text + f" ({total} splits: about {_seconds(elapsed + left)} with {workers} worker" \
         f"{'s' if workers != 1 else ''})"
 
 
@@ -160,11 +165,20 @@ def cross_validate(
     done = 0
 
     t_start = time.perf_counter()
+    first: list[tuple[float, int]] = []  # (time, splits done) at the first finished chunk
+    steady_after = 2 * n_workers * chunk_size  # splits after the first chunk before a rate counts
 
     def report() -> None:
-        if progress:
-            msg = time_left_message(done, len(all_splits), time.perf_counter() - t_start, n_workers)
-            progress(done / len(all_splits), msg)
+        if not progress:
+            return
+        now = time.perf_counter()
+        rate = None
+        if done and not first:
+            first.append((now, done))
+        elif first and done - first[0][1] >= min(steady_after, len(all_splits) - first[0][1]):
+            rate = (now - first[0][0]) / (done - first[0][1])
+        msg = time_left_message(done, len(all_splits), now - t_start, n_workers, rate)
+        progress(done / len(all_splits), msg)
 
     report()
 

@@ -30,12 +30,14 @@ from __future__ import annotations
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cvxpy as cp
 import numpy as np
 
 from .reward_ipm import solve_ipm
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 try:  # optional: BLAS threads only slow the small dense products of the fast path down
     from threadpoolctl import ThreadpoolController
@@ -295,6 +297,8 @@ class RewardFitter:
         return self._problem
 
     def _build(self) -> None:
+        import cvxpy as cp  # only for the Clarabel path (importing cvxpy takes seconds)
+
         n, N, L = self.n_features, self.capacity, self.levels - 1
         self.W = cp.Variable((n, n), symmetric=True)
         self.w = cp.Variable(n)
@@ -400,6 +404,8 @@ class RewardFitter:
             float(self.b.value), status
 
     def _solve(self) -> str:
+        import cvxpy as cp
+
         status = "not solved"
         for opts in (SOLVER_OPTIONS, RETRY_OPTIONS):
             try:

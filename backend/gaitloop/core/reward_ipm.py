@@ -35,7 +35,7 @@ from scipy.linalg.lapack import dpotrs as _potrs
 
 __all__ = ["IPM_TOL", "IpmResult", "solve_ipm"]
 
-IPM_TOL = 1e-8
+IPM_TOL = 1e-7
 """Relative duality gap and relative primal/dual residual at which the method stops."""
 
 ACCEPT_TOL = 1e-6
