@@ -59,7 +59,7 @@ def test_trials_output_keeps_a_record_per_trial_and_strategy() -> None:
     from gaitloop.sim.study import simulate_study
 
     dataset = simulate_study(3, seed=31).to_dataset()
-    out = run_study_trials(dataset, 1, seed=4, scenarios=[1, 6], cap=4)
+    out = run_study_trials(dataset, 1, seed=4, scenarios=[1, 6], cap=4, recommender="paper")
     assert set(out["trials"]) == {"paper", "heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     for name, recs in out["trials"].items():
         assert [(r["subject"], r["scenario"]) for r in recs] == [("T-01", 1), ("T-01", 6)], name

@@ -38,7 +38,7 @@ def test_heuristic_trials_are_reproducible() -> None:
     a = summarise(_trials(lambda s: HeuristicRecommender(), n_subjects=1, seed=5))
     b = summarise(_trials(lambda s: HeuristicRecommender(), n_subjects=1, seed=5))
     assert a == b
-    assert a["trials"] == 10 and set(a["agreement"]) == {"agree", "disagree", "unsure"}
+    assert a["trials"] == 10 and a["agree"] + a["disagree"] + a["unsure"] + a["no_response"] > 0
 
 
 def test_trials_output_carries_every_baseline() -> None:
@@ -46,10 +46,11 @@ def test_trials_output_carries_every_baseline() -> None:
     from gaitloop.sim.study import simulate_study
 
     dataset = simulate_study(3, seed=31).to_dataset()
-    out = run_study_trials(dataset, 1, seed=4, scenarios=[1, 6], cap=4)
+    out = run_study_trials(dataset, 1, seed=4, scenarios=[1, 6], cap=4, recommender="paper")
     assert set(out["baselines"]) == {"heuristic", "mean_reversion", "random", "oracle", "oracle_jump"}
     for b in out["baselines"].values():
-        assert {"trials", "apt", "improved", "not_degraded", "reached", "ground_truth"} <= set(b)
+        assert {"trials", "apt", "improved", "not_degraded", "reached", "reached_share",
+                "ground_truth"} <= set(b)
         assert b["trials"] == 2
     assert out["table7"]["overall"]["trials"] == 2
     assert set(out["agreement"]) == {"agree", "disagree", "unsure"}

@@ -9,7 +9,10 @@ import numpy as np
 
 from gaitloop.core.forward import ForwardRecommender, train_forward
 from gaitloop.core.model import Hyperparameters, train_model
+from gaitloop.core.protocol import DEFAULT_STRATEGY
 from gaitloop.core.strategies import MeanReversionRecommender, PaperRecommender, RandomRecommender
+from gaitloop.core.trials import RESPONSES
+from gaitloop.core.trials import table7 as core_table7
 
 from .baselines import HeuristicRecommender, JumpOracleRecommender, OracleRecommender
 from .pairing import trial_end, trial_records
@@ -17,25 +20,22 @@ from .protocols import SCENARIOS
 from .steadiness import abab_share
 from .subjects import sample_subjects
 from .therapist import sample_raters
-from .trials import TrialResult, calibration, oracle_target, seeded_trial, summarise
+from .trials import TrialResult, calibration, oracle_target, seeded_trial, summarise, to_records
 
 __all__ = ["run_study_trials", "table7", "unseen_draw"]
 
-_BASELINE_KEYS = ("trials", "apt", "improved", "not_degraded", "improved_gt", "not_degraded_gt", "reached",
-                  "ground_truth")
+_BASELINE_KEYS = ("trials", "apt", "improved", "not_degraded", "improved_gt", "not_degraded_gt",
+                  "reached", "reached_share", "ground_truth")
 
 
 def table7(trials: Sequence[TrialResult], subjects) -> dict:
-    """Table VII rows per subject and overall."""
-    rows = []
-    for s in subjects:
-        mine = [t for t in trials if t.subject == s.code]
-        m = summarise(mine)
-        rows.append({"subject": f"{s.code} ({s.height_m * 100:.0f}cm,{s.mass_kg:.0f}kg,{s.sex})",
-                     "trials": m["trials"], "apt": m["apt"], "improved": m["improved"],
-                     "not_degraded": m["not_degraded"]})
-    m = summarise(trials)
-    return {"subjects": rows, "overall": {k: m[k] for k in ("trials", "apt", "improved", "not_degraded")}}
+    """Table VII (:func:`gaitloop.core.trials.table7`, the study tables' own) per subject and
+    overall, each subject labelled with its body."""
+    t = core_table7(to_records(trials))
+    label = {s.code: f"{s.code} ({s.height_m * 100:.0f}cm,{s.mass_kg:.0f}kg,{s.sex})"
+             for s in subjects}
+    return {"subjects": [{"subject": label[c], **row} for c, row in t["subjects"].items()],
+            "overall": t["overall"]}
 
 
 def unseen_draw(n_subjects: int, seed: int) -> tuple[list, list]:
@@ -55,7 +55,7 @@ def run_study_trials(
     *,
     cap: int = 20,
     progress: Callable[[int, int], None] | None = None,
-    recommender: str = "paper",
+    recommender: str = DEFAULT_STRATEGY,
     members: int = 8,
     model=None,
 ) -> dict:
@@ -96,8 +96,9 @@ def run_study_trials(
     out = {
         "recommender": recommender,
         "table7": table7(results[recommender], subjects),
-        "agreement": main["agreement"],
+        "agreement": {k: main[k] for k in RESPONSES},
         "reached": main["reached"],
+        "reached_share": main["reached_share"],
         "ground_truth": main["ground_truth"],
         "improved_gt": main["improved_gt"],
         "not_degraded_gt": main["not_degraded_gt"],
@@ -116,7 +117,8 @@ def run_study_trials(
     if recommender == "forward":
         thr = model.forward.config.unsure_below
         out["confidence"] = calibration(results["forward"], thr)
-        out["agreement_by_strategy"] = {n: summarise(t)["agreement"] for n, t in results.items()}
+        out["agreement_by_strategy"] = {n: {k: m[k] for k in RESPONSES}
+                                        for n, m in ((n, summarise(t)) for n, t in results.items())}
         out["stop_reasons"] = _stop_reasons(results["forward"])
         out["forward"] = {"config": model.forward.config.to_dict(),
                           "forward_r2": model.forward.forward.r2,

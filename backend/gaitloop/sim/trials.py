@@ -23,7 +23,7 @@ import numpy as np
 from gaitloop.core.features import extract_features
 from gaitloop.core.protocol import TRANSIENT_S, WALK_S
 from gaitloop.core.settings import SETTING_KEYS, as_array
-from gaitloop.core.trials import RESPONSES, StepRecord, TrialRecord
+from gaitloop.core.trials import StepRecord, TrialRecord
 from gaitloop.core.trials import summarise as core_summarise
 
 from .ground_truth import ground_truth
@@ -173,9 +173,7 @@ def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
       ground-truth index fell / did not rise (ties within ``GT_TIE``): the same two shares on the
       simulator's hidden index instead of the ratings sum (not the paper's definition);
     * ``ground_truth``: ``{"start", "end"}``, the mean ground-truth index of the trials' first
-      and last measurement;
-    * ``agreement``: ``{"agree", "disagree", "unsure"}``, the answer counts of the row grouped
-      as ``simulate trials --json`` reports them.
+      and last measurement.
 
     Every value is JSON-ready (None, never NaN).
     """
@@ -196,7 +194,6 @@ def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
             "start": float(np.mean([t.steps[0].ground_truth for t in trials])) if n else None,
             "end": float(np.mean([t.steps[-1].ground_truth for t in trials])) if n else None,
         },
-        "agreement": {k: row[k] for k in RESPONSES},
     }
 
 
