@@ -1,4 +1,4 @@
-"""Service benchmarks (issue 5), measured side by side in one run on this machine.
+"""Service benchmarks, measured side by side in one run on this machine.
 
 1. Recommendation latency: from the device chunk that completes a measurement (sent through
    ``POST /devices/{trial}/samples`` in half-second chunks, paced at ``--speedup`` × real time)

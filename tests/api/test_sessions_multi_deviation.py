@@ -1,4 +1,4 @@
-"""Sessions from the optional multi_deviation protocol (issue 9): 32 seeded multi-setting sets."""
+"""Sessions from the optional multi_deviation protocol: 32 seeded multi-setting sets."""
 
 from __future__ import annotations
 

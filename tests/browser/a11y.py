@@ -8,7 +8,7 @@
   control is reached and shows a focus indicator.
 - :func:`check_tablet_layout` and friends check a 1024×768 viewport: no horizontal scrolling of
   the page, key controls inside the viewport and not covered by anything, touch targets of at
-  least 44×44 CSS px (WCAG 2.1 SC 2.5.5 Target Size, AAA; the issue asks for large targets).
+  least 44×44 CSS px (WCAG 2.1 SC 2.5.5 Target Size, AAA; large targets for touch use on a tablet).
 """
 
 from __future__ import annotations

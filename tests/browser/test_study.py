@@ -1,4 +1,4 @@
-"""Researcher views of issue 8: the evaluation job fills Tables III–V with a progress bar that
+"""Researcher views: the evaluation job fills Tables III–V with a progress bar that
 reaches 100 %; the study view shows Table VII / agreement / inter-rater agreement from the
 server, its downloads work (data package zip, JSON, HTML report), and replay runs."""
 

@@ -1,5 +1,6 @@
-"""Issue 4's offline evaluation on a small seeded simulated study: Table III keeps its order and
-the mean-reversion baseline is reported beside Table V, in the issue's JSON shape."""
+"""``gaitloop evaluate`` on a small seeded simulated study: Table III keeps its order, the
+mean-reversion baseline is reported beside Table V, and the output is strict JSON with
+``[mean, sd]`` leaves keyed ``S3``/``S2``, ``d31``/``d32``/``d21`` and ``c1``/``c2``/``c3``."""
 
 from __future__ import annotations
 

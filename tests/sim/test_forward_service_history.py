@@ -1,6 +1,6 @@
-"""The service gives forward trials their history (issue 9): settings, ratings, features of the
-earlier steps, read back from a real database; and (round 4) the stored subject's height and
-weight, in the training data and in a live trial's step context."""
+"""The service gives forward trials their history: settings, ratings, features of the earlier
+steps, read back from a real database; and the stored subject's height and weight, in the
+training data and in a live trial's step context."""
 
 from __future__ import annotations
 

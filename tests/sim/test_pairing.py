@@ -1,4 +1,4 @@
-"""Per-trial records of `simulate trials` and the paired comparison of two runs (issue 9)."""
+"""Per-trial records of `simulate trials` and the paired comparison of two runs."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The optional multi_deviation data-collection protocol (issue 9, round 5)."""
+"""The optional multi_deviation data-collection protocol."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Each Table VI scenario shows its observation on the simulator (research notes §7)."""
+"""Each Table VI scenario shows its observation on the simulator (docs/simulator.md,
+"Protocols")."""
 
 from __future__ import annotations
 

@@ -17,7 +17,7 @@ def test_segment_lengths_are_winters_fractions_of_height() -> None:
     assert SEG.shank == pytest.approx(0.246 * H)
     assert SEG.ankle_height == pytest.approx(0.039 * H)
     assert SEG.foot == pytest.approx(0.152 * H)
-    assert SEG.leg_length == pytest.approx((0.245 + 0.246 + 0.039) * H)  # 0.530·H, notes §1.2
+    assert SEG.leg_length == pytest.approx((0.245 + 0.246 + 0.039) * H)  # 0.530·H (Winter 2009)
     with pytest.raises(ValueError):
         kin.Segments.from_height(0.0)
 

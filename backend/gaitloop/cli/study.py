@@ -1,5 +1,5 @@
 """``gaitloop study table7 | agreement | interrater | evaluate | replay | report``,
-``gaitloop export`` and ``gaitloop import`` (issue 8).
+``gaitloop export`` and ``gaitloop import``.
 
 The numbers are the API's (same service functions, same JSON with ``--json``). The database is
 ``GAITLOOP_DATABASE_URL`` (or ``--database``). Heavy imports happen inside the commands.

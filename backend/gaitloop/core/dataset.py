@@ -43,9 +43,9 @@ class Dataset:
         physiological: subject code → (7,) physical settings s^ex (the IPG, Table V); every
             subject in ``subject`` must have one.
         anthropometrics: subject code → (2,) [height (m), body mass (kg)], what a clinic
-            records (optional, issue 9 round 4: regressors of the forward strategy's IPG
-            estimator); empty by default, so data without it loads unchanged, and subjects may
-            be missing (:meth:`anthropometrics_of_rows` is then None).
+            records (optional; regressors of the forward strategy's IPG estimator); empty by
+            default, so data without it loads unchanged, and subjects may be missing
+            (:meth:`anthropometrics_of_rows` is then None).
     """
 
     features: np.ndarray

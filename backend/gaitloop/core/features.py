@@ -1,4 +1,4 @@
-"""Recording → per-phase feature vectors (paper Table II, DESIGN §3).
+"""Recording → per-phase feature vectors (paper Table II; docs/method.md, section 2).
 
 For each leg and each of the four rated phases we compute 12 statistics over the samples whose
 gait index lies in the phase window ``[start, end)`` (``phases.PHASE_WINDOWS``):

@@ -19,8 +19,8 @@ __all__ = [
     "multi_deviation_rng",
 ]
 
-# Multi-setting deviations of the size seen in closed-loop trials (issue 9, round 5): each set
-# moves 2–4 randomly chosen settings by 1–3 device grid steps each (BWS: 5-kg steps).
+# Multi-setting deviations of the size seen in closed-loop trials: each set moves 2–4 randomly
+# chosen settings by 1–3 device grid steps each (BWS: 5-kg steps).
 MULTI_DEVIATION_SETTINGS: tuple[int, int] = (2, 4)
 MULTI_DEVIATION_STEPS: tuple[int, int] = (1, 3)
 

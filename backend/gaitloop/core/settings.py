@@ -84,7 +84,7 @@ class SettingSpec:
 
 
 # Paper Table I. The device's body-weight support is continuous; a 1-kg step rarely changes the
-# gait, so the recommendation grid is 5 kg (DESIGN §2). Override per deployment with ``with_bws_step``.
+# gait, so the recommendation grid is 5 kg. Override per deployment with ``with_bws_step``.
 SETTINGS: tuple[SettingSpec, ...] = (
     SettingSpec("hip_rom", "Hip ROM", "deg", 3.0, 23.0, 59.0, 0),
     SettingSpec("hip_offset", "Hip offset", "deg", 1.0, -5.0, 10.0, 0),

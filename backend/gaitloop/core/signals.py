@@ -1,4 +1,4 @@
-"""A robot recording: named channels sampled at a fixed rate (DESIGN §3).
+"""A robot recording: named channels sampled at a fixed rate (docs/data-formats.md, "Channels").
 
 Channels (SI units, per leg ``left`` / ``right``):
 

@@ -1,4 +1,4 @@
-"""The steady-state model s̃ ≈ M x + c (paper eq. 7, DESIGN §3).
+"""The steady-state model s̃ ≈ M x + c (paper eq. 7; docs/method.md, section 5).
 
     minimise_{M, c}  Σ_i ‖s̃_i − M x_i − c‖²₂ + λ3 ‖M‖₁
 

@@ -1,4 +1,4 @@
-"""Joint-torque components of the virtual Lokomat (research notes §6.3), vectorised over samples.
+"""Joint-torque components of the virtual Lokomat, vectorised over samples.
 
 All functions take per-sample arrays (shape (n,)) of reference angles θ (rad), velocities (rad/s)
 and accelerations (rad/s²) of one leg and return torques in N·m (flexion +) that the orthosis

@@ -1,4 +1,4 @@
-"""An independent ground truth of gait quality (research notes §4).
+"""An independent ground truth of gait quality (docs/simulator.md, "Ground truth").
 
 Not derived from the rating model: a Lokomat Gait Profile Score (L-GPS, after Baker et al. 2009)
 — the RMS over 51 time-normalised points (0, 2, …, 100 % GC) of hip and knee angles of both legs

@@ -1,10 +1,10 @@
-"""Clinical observables of a walk: what a therapist sees (research notes §3.2, §6.4).
+"""Clinical observables of a walk: what a therapist sees (docs/simulator.md, "Observables").
 
 Every observable is a deviation from the subject's hidden physiological gait *at the current
 treadmill speed* (see :mod:`gaitloop.sim.physiology`), so that a slower or faster gait with the
 cadence and hip ROM adjusted is physiological too (paper §VI, Scenario 2). Each observable has a
 "just noticeable" scale s_o; a phase's deviation is D_p = √(Σ_o W_{p,o}·(O_o/s_o)²) with
-W = 1 for the phases where the fault shows and 0.3 for adjacent ones (notes §6.4).
+W = 1 for the phases where the fault shows and 0.3 for adjacent ones (table ``PHASE_WEIGHTS``).
 
 The observables are computed from the steady-state reference geometry, not from the recorded
 signals — they stand for what the therapist's eyes see, independently of the features the method
@@ -46,7 +46,7 @@ __all__ = [
     "observe",
 ]
 
-K_HARNESS = 15000.0  # N/m, vertical stiffness of harness + BWS system (notes §6.2, PROP)
+K_HARNESS = 15000.0  # N/m, vertical stiffness of harness + BWS system [PROP]
 CLEARANCE_RESERVE_CM = 4.0  # toe heights above this are clearly safe; losses below it count
 MTC_TARGET_CM = 1.3  # minimum toe clearance at the subject's physiological gait (Winter ≈ 1.3 cm)
 

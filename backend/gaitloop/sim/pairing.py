@@ -1,4 +1,4 @@
-"""Per-trial records of a closed-loop run and paired comparisons between two runs (issue 9).
+"""Per-trial records of a closed-loop run and paired comparisons between two runs.
 
 ``gaitloop simulate trials --json`` keeps, besides its aggregates, one compact record per trial
 and strategy (:func:`trial_records`), so that two runs on the same test subjects, scenarios,

@@ -1,10 +1,10 @@
 """Steady-state kinematics of the virtual Lokomat and the subject's physiological region.
 
-Conventions (research notes §1.3, §2.2): the robot's gait index GI ∈ [0, 100) relates to the
-clinical gait cycle by c = (GI − 35) mod 100 (heel strike at GI ≈ 35, toe off near GI ≈ 0). The
-reference curves are θ_h = o_h + A_h·s_h(c), θ_k = o_k + A_k·s_k(c) with the normative templates of
+Conventions: the robot's gait index GI ∈ [0, 100) relates to the clinical gait cycle by
+c = (GI − 35) mod 100 (heel strike at GI ≈ 35, toe off near GI ≈ 0). The reference curves are
+θ_h = o_h + A_h·s_h(c), θ_k = o_k + A_k·s_k(c) with the normative templates of
 :mod:`gaitloop.sim.templates`. The orthosis speed sets the stride frequency, f = k_o·o with
-k_o = 1 Hz (notes §2.2 item 3), so the stride on the belt is v/f.
+k_o = 1 Hz, so the stride on the belt is v/f.
 
 The physiological region of a subject (hidden): at any treadmill speed v inside the subject's
 comfortable band the subject has a preferred stride SL*(v) from the walk ratio (step length /
@@ -40,9 +40,9 @@ __all__ = [
     "v_hat",
 ]
 
-HS_GI = 35.0  # gait index at heel strike (notes §1.3; 33–37 plausible)
+HS_GI = 35.0  # gait index at heel strike (33–37 plausible)
 K_ORTHOSIS_HZ = 1.0  # stride frequency per unit of orthosis speed
-ROLL_OVER = 0.6  # share of the foot length rolled over during stance (notes §2.2 item 4)
+ROLL_OVER = 0.6  # share of the foot length rolled over during stance
 C_GRID = np.linspace(0.0, 100.0, 200, endpoint=False)  # clinical % GC, 0.5 % resolution
 IDX = {k: i for i, k in enumerate(SETTING_KEYS)}
 
@@ -98,7 +98,7 @@ def leg_geometry(subject: Subject, hip_deg: np.ndarray, knee_deg: np.ndarray) ->
 def stance_excursion_m(subject: Subject, settings: np.ndarray) -> float:
     """Backward excursion of the belt contact point the orthosis provides over stance, E_prov (m):
     ankle travel from heel strike to heel off (≈ 20 % GC before toe off) plus the foot roll-over
-    of pre-swing (notes §2.2 item 4)."""
+    of pre-swing (``ROLL_OVER`` foot lengths)."""
     s = np.asarray(settings, dtype=float)
     d_st = stance_fraction(v_hat(subject, s[IDX["speed"]]))
     c = np.linspace(0.0, 100.0 * d_st - 20.0, 60)

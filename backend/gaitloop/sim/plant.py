@@ -1,7 +1,7 @@
-"""The virtual Lokomat: settings in, robot signals out (DESIGN §3–4, research notes §6).
+"""The virtual Lokomat: settings in, robot signals out (docs/simulator.md, "Plant").
 
 Guidance is 100 % (a stiff position servo), so the measured angles follow the reference curves and
-the information about the human is in the torques (notes §2.1). Per leg the actuator torque is
+the information about the human is in the torques. Per leg the actuator torque is
 
     τ = τ_passive + τ_load − τ_tone + τ_shear + τ_drag + noise
 
@@ -64,7 +64,7 @@ def _lookup(table: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Free parameters of the plant [PROP, notes §6]."""
+    """Free parameters of the plant [PROP]."""
 
     sample_rate: float = 200.0
     ramp_s: float = 2.0  # reference ramp after a setting change

@@ -98,7 +98,7 @@ class SimulatedStudy:
         }
 
     def to_dataset(self):
-        """The study as a :class:`gaitloop.core.dataset.Dataset` (issue 3's container)."""
+        """The study as a :class:`gaitloop.core.dataset.Dataset`."""
         from gaitloop.core.dataset import Dataset
 
         a = self.arrays()
@@ -187,8 +187,8 @@ def simulate_study(
         raters: number of virtual therapists rating every walk (2 by default).
         progress: optional callback ``progress(done_subjects, n_subjects)``.
         keep_recordings: keep the raw 75-s recordings (memory: ~1.4 MB per condition).
-        protocol: "table8" (the paper's), "space_filling" (multi-setting design, issue 9) or
-            "multi_deviation" (2–4 settings × 1–3 grid steps, issue 9 round 5) or "mixed" (half
+        protocol: "table8" (the paper's), "space_filling" (a space-filling multi-setting design) or
+            "multi_deviation" (2–4 settings × 1–3 grid steps per set) or "mixed" (half
             Table VIII, half multi_deviation); the subjects, raters and seeds are the same for
             all.
     """

@@ -1,12 +1,13 @@
 """Virtual subjects: anthropometrics in the paper's ranges and hidden gait preferences.
 
 Anthropometric ranges are those of the paper's data collection (§IV-B: 158–193 cm, 52–93 kg,
-aged 25–62). Segment proportions follow Winter's (Dempster) table (research notes §1.2). The hidden
-preferences (research notes §3.1, all [PROP]) are random effects drawn once per subject and are not
-a deterministic function of height and weight: preferred dimensionless speed, walk-ratio factor,
-hip offset, knee ROM and offset, body-weight-support fraction, a small per-side shape perturbation
-of the preferred joint curves, the subject's residual muscle tone (gains), the share of the stance
-load carried by the robot, and the cuff/shoe compliance.
+aged 25–62). Segment proportions follow Winter's (Dempster) table (Winter 2009, Table 4.1).
+The hidden preferences (all [PROP]; distributions in docs/simulator.md) are random effects drawn
+once per subject and are not a deterministic function of height and weight: preferred
+dimensionless speed, walk-ratio factor, hip offset, knee ROM and offset, body-weight-support
+fraction, a small per-side shape perturbation of the preferred joint curves, the subject's residual
+muscle tone (gains), the share of the stance load carried by the robot, and the cuff/shoe
+compliance.
 
 The initial physiological gait (IPG) — the grid settings a therapist would choose — is derived from
 these preferences by :func:`gaitloop.sim.physiology.ipg_settings`; it is one point of the subject's

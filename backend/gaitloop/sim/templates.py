@@ -2,13 +2,13 @@
 
 Six-harmonic Fourier fits of the speed-binned mean curves of Schwartz, Rozumalski & Trost (2008),
 J Biomech 41:1639 (children, overground; redistributed in the biomechZoo toolbox), for the
-"VerySlow" (v̂ = 0.172) and "Slow" (v̂ = 0.290) bins that bracket the Lokomat speed range
-(research notes §1.1). Thigh = hip flexion − pelvic tilt, because the Lokomat holds the pelvis
-upright. Angles in degrees, c = clinical % gait cycle with 0 at initial contact.
+"VerySlow" (v̂ = 0.172) and "Slow" (v̂ = 0.290) bins that bracket the Lokomat speed range.
+Thigh = hip flexion − pelvic tilt, because the Lokomat holds the pelvis upright. Angles in
+degrees, c = clinical % gait cycle with 0 at initial contact.
 
 The templates are normalised: the thigh template ``s_h`` spans [−½, ½] (ROM 1, centre 0), the knee
-template ``s_k`` spans [0, 1]. Between the two bins the shapes are blended linearly in v̂ (notes
-§2.2); outside they are held at the nearer bin.
+template ``s_k`` spans [0, 1]. Between the two bins the shapes are blended linearly in v̂; outside
+they are held at the nearer bin.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The virtual therapist: per-phase ratings, responses to recommendations, physiological judgement.
 
 Ratings follow the paper's scale (§IV-B): 1 safe but not physiological, 2 safe, not entirely
-physiological, 3 safe and physiological. The latent badness of phase p (research notes §6.5) is
+physiological, 3 safe and physiological. The latent badness of phase p is
 
     y_p = D_p·exp(ω_{r,p}) + b_r + ε_{r,bout} + ε_{r,p},   ε_{r,p} ~ N(0, (σ_a + σ_m·D_p)²·h_p²)
 
@@ -12,7 +12,7 @@ is not); h_p = 1.15 for the hip-dominated phases HS and TO (hip items are judged
 Visual Gait Assessment Scale 2008). r = 3 if y < 1, 2 if y < 2.5, else 1. The walk itself varies
 from bout to bout (``WalkView``), shared by all raters watching it.
 
-Calibration targets (notes §5; Krebs et al. 1985, Eastlack et al. 1991, Mackey et al. 2003): two
+Calibration targets (Krebs et al. 1985, Eastlack et al. 1991, Mackey et al. 2003): two
 raters agree exactly on ~2/3 of ratings with linear weighted κ ≈ 0.4–0.6. Checked in tests/sim.
 """
 

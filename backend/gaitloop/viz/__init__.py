@@ -1,5 +1,5 @@
 """3D views (viser): the orthosis legs animated live, the expected effect of a recommendation and
-the reward landscape of a phase (DESIGN §8, docs/viewer.md).
+the reward landscape of a phase (docs/viewer.md).
 
 * :mod:`.kinematics` — pure-numpy forward kinematics, treadmill geometry, phase colours;
 * :mod:`.landscape` — the reward surface of one phase around the current point (paper Fig. 3);

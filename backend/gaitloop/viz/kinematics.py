@@ -12,7 +12,7 @@ foot lifters the foot stays at a right angle to the shank (neutral ankle), its s
 height below the ankle joint.
 
 Segment lengths are fractions of body height H (Winter, *Biomechanics and Motor Control of Human
-Movement*, 4th ed. 2009, Table 4.1 / Fig. 4.1, as in research notes §1.2): thigh 0.245·H, shank
+Movement*, 4th ed. 2009, Table 4.1 / Fig. 4.1): thigh 0.245·H, shank
 0.246·H, ankle height 0.039·H, foot length 0.152·H. Two display-only choices are not from Winter:
 the ankle sits a quarter of the foot length in front of the heel, and the hip joint centres are
 0.10·H apart.
@@ -20,7 +20,7 @@ the ankle sits a quarter of the foot length in front of the heel, and the hip jo
 Phases: the gait index (right-leg clock, %) selects the four rated windows of the paper's Fig. 5
 (:data:`gaitloop.core.phases.PHASE_WINDOWS`); the left leg runs half a period later,
 GI_left = (GI + 50) mod 100. The clinical gait cycle is c = (GI − 35) mod 100 (heel strike at
-GI ≈ 35 %, research notes §1.3).
+GI ≈ 35 %, as in the simulator, docs/simulator.md).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ __all__ = [
     "wheel_position",
 ]
 
-# Winter 2009, Table 4.1 (segment length / body height); notes §1.2.
+# Winter 2009, Table 4.1 (segment length / body height).
 THIGH_FRACTION = 0.245
 SHANK_FRACTION = 0.246
 ANKLE_HEIGHT_FRACTION = 0.039
@@ -68,7 +68,7 @@ FOOT_FRACTION = 0.152
 # hip joint centres 0.10·H apart (≈ 17 cm at 1.72 m).
 HEEL_FRACTION = 0.25
 HIP_WIDTH_FRACTION = 0.10
-HS_GAIT_INDEX = 35.0  # notes §1.3
+HS_GAIT_INDEX = 35.0  # gait index (%) at heel strike
 SIDES: tuple[str, str] = ("left", "right")
 
 
@@ -192,7 +192,8 @@ def leg_gait_index(gi, side: str):
 
 
 def clinical_percent(gi, hs_gait_index: float = HS_GAIT_INDEX):
-    """Clinical % gait cycle c = (GI − 35) mod 100 (research notes §1.3)."""
+    """Clinical % gait cycle c = (GI − hs_gait_index) mod 100 for a gait index GI (%); heel strike
+    at GI = 35 by default."""
     out = np.mod(np.asarray(gi, dtype=float) - hs_gait_index, 100.0)
     return float(out) if out.ndim == 0 else out
 

@@ -1,4 +1,7 @@
-"""All tables (DESIGN §5). Importing this package registers every table on ``Base.metadata``."""
+"""All tables (docs/architecture.md, "Data model").
+
+Importing this package registers every table on ``Base.metadata``.
+"""
 
 from gaitloop.db.models.accounts import AuthSession, ServiceToken, User
 from gaitloop.db.models.audit import AuditEntry
