@@ -11,7 +11,7 @@ Run:  .venv/bin/python bench/bench_core.py            (≈ 1 min; cross-validati
           previous one (Clarabel, unmerged rows) one after the other, with the load average
           before and after each (≈ 10 min under load)
 
-Targets (issue 3, N = 512, n = 12, this 2-core machine):
+Targets (N = 512, n = 12, this 2-core machine):
   reward fit S=3 ≤ 0.10 s median and ≤ 1.5 × direct Clarabel on hand-built conic data;
   retrain everything ≤ 0.5 s; 500 splits × 4 phases × {S=3, S=2} ≤ 180 s wall;
   recommendation ≤ 1 ms; feature extraction of 60 s at 200 Hz ≤ 20 ms.

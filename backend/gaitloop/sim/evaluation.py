@@ -1,8 +1,8 @@
-"""``gaitloop evaluate`` (issue 4): core's cross-validation in the issue's JSON shape, plus the
+"""``gaitloop evaluate``: core's cross-validation in the command's JSON shape, plus the
 mean-reversion baseline of Table V on the *same* splits.
 
 Core (``gaitloop.core.evaluation.cross_validate``) returns ``{"mean", "sd", "n"}`` leaves keyed
-``"3"``/``"2"`` and ``"31"``...; issue 4 asks for ``[mean, sd]`` leaves keyed ``"S3"``/``"S2"``,
+``"3"``/``"2"`` and ``"31"``...; the command writes ``[mean, sd]`` leaves keyed ``"S3"``/``"S2"``,
 ``"d31"``..., and ``"c1"``/``"c2"``/``"c3"``. NaN (an empty row/pair in every split, or the
 undefined "no adaptation" C2) is written as ``null`` so that the output is strict JSON.
 
@@ -72,7 +72,7 @@ def mean_reversion_table5(dataset, splits: int, seed: int, val_fraction: float =
 
 
 def issue_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any]) -> dict[str, Any]:
-    """Core's cross-validation result + mean-reversion Table V → issue 4's JSON shape."""
+    """Core's cross-validation result + mean-reversion Table V → the command's JSON shape."""
     t3 = {f"S{s}": _map(v, lambda k: k if k in ("overall",) or not k.isdigit() else f"d{k}")
           for s, v in core_result["table3"].items()}
     t4 = _map(core_result["table4"], lambda k: k)
@@ -86,7 +86,7 @@ def issue_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any
 
 def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: int | None = None,
                    solver: str = "ipm", merge: bool = True) -> dict[str, Any]:
-    """Run core's cross-validation and the mean-reversion baseline; issue 4's JSON shape.
+    """Run core's cross-validation and the mean-reversion baseline; the command's JSON shape.
 
     ``progress(fraction, message)``: the messages carry the time left (core's
     ``time_left_message``). ``solver``, ``merge``: the reward fit (core's ``cross_validate``)."""
