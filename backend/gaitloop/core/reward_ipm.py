@@ -13,7 +13,7 @@ Eq. (5) as a cone program ``min cᵀx  s.t.  G x + s = h,  s ∈ K``, with x = (
 K is the non-negative orthant (hinges, ξ ≥ 0, τ ± θ ≥ 0) times one n × n PSD cone for
 −W − εI. The method is the infeasible primal-dual path-following method with Nesterov–Todd
 scaling and Mehrotra's predictor-corrector, as in CVXOPT's ``coneqp`` (L. Vandenberghe, "The
-CVXOPT linear and quadratic cone program solvers", 2010, §§ 3–4), written for this structure:
+CVXOPT linear and quadratic cone program solvers", technical report, 2010), written for this structure:
 the KKT system reduces, after eliminating ξ and τ (diagonal), to one p × p positive definite
 system Φᵀ diag(g) Φ + diag + H_psd with Φ the (m, p) matrix of *distinct* feature rows. One
 iteration costs O(m p² + p³) (m ≈ 410, p = 91 on a 16-subject split), instead of a sparse
@@ -314,7 +314,7 @@ def solve_ipm(
     cnorm = max(1.0, float(np.linalg.norm(pr.c)))
     eye = np.eye(n)
     try:
-        # initial point: least squares with W = I, then shifted into the cone (coneqp, § 4)
+        # initial point as in coneqp: least squares with W = I, then shifted into the cone
         ident = _Scaling(np.ones(nl), np.ones(nl), np.ones(nl), eye, eye, eye, eye, np.ones(n))
         fac = pr.factor(ident)
         x, zl, Z = pr.solve(fac, ident, np.zeros(pr.nx), pr.hl_vec, pr.hS)
