@@ -26,7 +26,7 @@ def test_table3_keeps_its_order(result) -> None:
         assert d21 > 0, row
 
 
-def test_issue_shape_and_mean_reversion_beside_table5(result) -> None:
+def test_command_json_shape_and_mean_reversion_beside_table5(result) -> None:
     json.loads(json.dumps(result, allow_nan=False))  # strict JSON (NaN → null)
     assert set(result["table3"]) == {"S3", "S2"}
     assert set(result["table3"]["S3"]) == {"HS", "MS", "TO", "MSW", "overall"}

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["evaluate_study", "issue_shape", "mean_reversion_table5"]
+__all__ = ["command_shape", "evaluate_study", "mean_reversion_table5"]
 
 
 def _pair(leaf: Mapping[str, Any]) -> list[float | None]:
@@ -71,7 +71,7 @@ def mean_reversion_table5(dataset, splits: int, seed: int, val_fraction: float =
     return aggregate(per_split)
 
 
-def issue_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any]) -> dict[str, Any]:
+def command_shape(core_result: Mapping[str, Any], mean_reversion: Mapping[str, Any]) -> dict[str, Any]:
     """Core's cross-validation result + mean-reversion Table V → the command's JSON shape."""
     t3 = {f"S{s}": _map(v, lambda k: k if k in ("overall",) or not k.isdigit() else f"d{k}")
           for s, v in core_result["table3"].items()}
@@ -100,4 +100,4 @@ def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: i
         baseline = pool.submit(mean_reversion_table5, dataset, splits, seed)
         core = cross_validate(dataset, splits=splits, seed=seed, progress=progress,
                               workers=workers, solver=solver, merge=merge)
-        return issue_shape(core, baseline.result())
+        return command_shape(core, baseline.result())
