@@ -118,7 +118,9 @@ def tab_order(page, max_presses: int = 400) -> dict:  # type: ignore[no-untyped-
     never reached and the reached ones without a visible focus indicator (see ``_FOCUSED``)."""
     controls = page.evaluate(_MARK_CONTROLS)
     page.evaluate("() => { document.activeElement?.blur(); window.scrollTo(0, 0); }")
-    page.locator("body").focus()
+    # start from this document, also when an embedded frame (the 3D viewer) holds the focus
+    page.evaluate("""() => { const b = document.body; b.setAttribute('tabindex', '-1');
+        b.focus(); b.removeAttribute('tabindex'); }""")
     reached: dict[str, dict] = {}
     order: list[str] = []
     first = None

@@ -97,6 +97,14 @@ def app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
         server.stop()
 
 
+def rate_with_keys(page, keys: str) -> None:  # type: ignore[no-untyped-def]
+    """Rate the live trial's current step with the keyboard pads (e.g. "2wdx") and save."""
+    page.locator("body").click(position={"x": 5, "y": 300})
+    for key in keys:
+        page.keyboard.press(key)
+    page.get_by_role("button", name="Save ratings").click()
+
+
 def sign_in(page, server, role: str) -> None:  # type: ignore[no-untyped-def]
     """Sign in through the form as the demo user of ``role`` and wait for the header."""
     from tests.conftest import DEMO_PASSWORD

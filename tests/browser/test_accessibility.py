@@ -20,7 +20,7 @@ from tests.browser.a11y import (
     cvd_delta_e,
     parse_css_rgb,
 )
-from tests.browser.conftest import sign_in
+from tests.browser.conftest import rate_with_keys, sign_in
 
 pytestmark = pytest.mark.browser
 
@@ -107,6 +107,7 @@ def test_clinician_views(app_server, page) -> None:  # type: ignore[no-untyped-d
     page.get_by_label("Speed (virtual device)").select_option("200")
     page.get_by_role("button", name="Start trial").click()
     page.wait_for_url(re.compile(r"#/trial/\d+$"))
+    rate_with_keys(page, "2wdx")  # the default strategy recommends once the walk is rated
     expect(page.get_by_test_id("rec-text")).to_be_visible(timeout=REC_TIMEOUT)
     try:
         answers = page.get_by_role("group", name="Your answer to the recommendation").get_by_role("button")

@@ -8,7 +8,14 @@ import re
 import pytest
 from playwright.sync_api import expect
 
-from tests.browser.conftest import MOUNT_REC_CARD, eventually, query, screenshot, sign_in
+from tests.browser.conftest import (
+    MOUNT_REC_CARD,
+    eventually,
+    query,
+    rate_with_keys,
+    screenshot,
+    sign_in,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -26,14 +33,6 @@ def _audited_responses(server, trial_id: int) -> int:  # type: ignore[no-untyped
                          "AND s.trial_id = :t", t=trial_id)[0][0]
 
 
-def _rate_with_keys(page, keys: str) -> None:  # type: ignore[no-untyped-def]
-    """Rate the current step with the keyboard pads and save."""
-    page.locator("body").click(position={"x": 5, "y": 300})
-    for key in keys:
-        page.keyboard.press(key)
-    page.get_by_role("button", name="Save ratings").click()
-
-
 def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page) -> None:  # type: ignore[no-untyped-def]
     sign_in(page, app_server, "clinician")
     expect(page.get_by_role("heading", name="Start a live trial")).to_be_visible()
@@ -47,7 +46,7 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
 
     # the default strategy (forward) recommends once the walk is rated: rate step 0 with the
     # keyboard pads while it walks (2+2+3+2 = 9, a point on the timeline)
-    _rate_with_keys(page, "2wdx")
+    rate_with_keys(page, "2wdx")
     expect(page.locator('.tl-point[data-step="0"]')).to_have_attribute("data-sum", "9")
     # the recommendation is pushed (no reload) and marked in the settings table
     rec = page.get_by_test_id("rec-text")
@@ -95,7 +94,7 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
         # not rated yet: once measured, the card says it waits for this walk's ratings
         expect(page.get_by_test_id("awaiting-ratings")).to_be_visible(timeout=REC_TIMEOUT)
         screenshot(page, "clinician-awaiting-ratings")
-        _rate_with_keys(page, "2wdx")
+        rate_with_keys(page, "2wdx")
         expect(page.get_by_test_id("rec-text")).to_be_visible(timeout=REC_TIMEOUT)
         step = 1
     else:

@@ -20,6 +20,7 @@ def test_a_finished_trial_closes_its_ratings(app_server, page) -> None:  # type:
     sign_in(page, app_server, "clinician")
     page.get_by_label("Scenario").select_option("1")
     page.get_by_label("Speed (virtual device)").select_option("200")
+    page.get_by_label("Strategy").select_option("paper")  # recommends without waiting for ratings
     page.get_by_role("button", name="Start trial").click()
     page.wait_for_url(re.compile(r"#/trial/\d+$"))
     expect(page.get_by_test_id("rec-text")).to_be_visible(timeout=REC_TIMEOUT)

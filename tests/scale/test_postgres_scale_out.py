@@ -40,7 +40,7 @@ def cluster(
     reset.dispose()
     tmp = tmp_path_factory.mktemp("scale")
     env = {"GAITLOOP_JOB_QUEUE": "procrastinate"}
-    a = LiveServer(tmp / "a", extra_env=env, seed_subjects=1, database_url=url)
+    a = LiveServer(tmp / "a", extra_env=env, seed_subjects=2, database_url=url)
     b = LiveServer(tmp / "b", extra_env=env, database_url=url, prepare=False)
     worker_env = {**a.env}
     logs = [open(tmp / f"worker{i}.log", "w+") for i in range(2)]  # noqa: SIM115

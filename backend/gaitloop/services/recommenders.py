@@ -42,19 +42,22 @@ __all__ = [
 ]
 
 _lock = threading.Lock()
-_models: dict[int, TrainedModel] = {}
+_models: dict[tuple[int, int, Any], TrainedModel] = {}
 
 
 def load_model(row: ModelVersion) -> TrainedModel:
-    """The trained model of a stored version (parsed once per process)."""
+    """The trained model of a stored version (parsed once per process; a stored version never
+    changes, and the key also holds its number and creation time, so a process that opens
+    several databases, as the tests do, never mixes their versions up)."""
+    key = (row.id, row.version, row.created_at)
     with _lock:
-        model = _models.get(row.id)
+        model = _models.get(key)
     if model is None:
         if row.parameters is None:
             raise ValueError(f"model version {row.version} has no parameters")
         model = TrainedModel.from_dict(row.parameters)
         with _lock:
-            _models[row.id] = model
+            _models[key] = model
     return model
 
 
@@ -195,6 +198,7 @@ class _ModelInfo:
     id: int
     version: int
     training_snapshot: dict[str, Any]
+    created_at: Any = None
     parameters: None = None
 
 
@@ -210,7 +214,7 @@ def _model_info(session: Session, model_id: int) -> _ModelInfo:
             raise ValueError(f"model {model_id} not found")
         if row.parameters is not None:
             load_model(row)
-        info = _ModelInfo(row.id, row.version, dict(row.training_snapshot or {}))
+        info = _ModelInfo(row.id, row.version, dict(row.training_snapshot or {}), row.created_at)
         with _lock:
             _infos[model_id] = info
     return info
