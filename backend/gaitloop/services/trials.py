@@ -118,8 +118,9 @@ def start_trial(
         raise TrialError(422, "invalid",
                          f"model version {model.version} has no forward model: choose the paper "
                          "strategy, or train a version with the forward strategy", "strategy")
-    try:
-        load_model(model)  # parsed once per process; a stored format this version cannot read
+    try:  # parsed once per process: a stored format this release cannot read is refused now
+        if model.parameters is not None:
+            load_model(model)
     except ValueError as exc:
         raise TrialError(409, "model_outdated",
                          f"model version {model.version} cannot be used ({exc}); a researcher "
