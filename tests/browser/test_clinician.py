@@ -226,3 +226,22 @@ def test_unsure_is_a_question_and_a_wait_for_ratings_is_said(app_server, page) -
                               "unrated": False}
     assert "Waiting for this walk's ratings" in shown["waiting"]
     assert shown["afterOne"] == [] and shown["afterTwo"] == [4]  # the second click confirms
+
+
+def test_the_3d_view_does_not_take_the_rating_keys(app_server, page) -> None:  # type: ignore[no-untyped-def]
+    """Focus that moves into the embedded viewer without the user (its page focusing itself)
+    goes back to the trial page, so the pads' keys keep rating."""
+    sign_in(page, app_server, "clinician")
+    page.get_by_label("Strategy").select_option("paper")
+    page.get_by_role("button", name="Start trial").click()
+    page.wait_for_url(re.compile(r"#/trial/\d+$"))
+    frame = page.locator("#viewer-3d iframe.viewer-frame")
+    expect(frame).to_have_count(1)
+    page.mouse.move(5, 5)  # the pointer is not over the viewer
+    page.locator("body").click(position={"x": 5, "y": 300})
+    page.evaluate("() => document.querySelector('#viewer-3d iframe').contentWindow.focus()")
+    page.wait_for_function("() => document.activeElement?.tagName !== 'IFRAME'", timeout=5_000)
+    page.keyboard.press("2")  # HS 2
+    expect(page.locator(".pad[aria-checked='true']")).to_have_count(1)
+    page.get_by_role("button", name="Finish trial").click()
+    page.get_by_role("button", name="Confirm: finish trial").click()

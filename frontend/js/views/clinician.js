@@ -390,6 +390,28 @@ export function newest(fresh, known) {
 
 // --- 3D view (viser, on its own port; GET /trials/{id}/viewer says where) -------------------------
 
+/**
+ * The viewer's page may take the keyboard focus by itself once it loads; the rating pads' keys
+ * would then go to the 3D view. Focus may enter the frame only by the user: the pointer over
+ * it, or Tab. Otherwise it goes back to where it was.
+ */
+function keepFocusFromFrame(frame) {
+  let pointerIn = false;
+  let tabbed = false;
+  let before = null;
+  frame.addEventListener("pointerenter", () => { pointerIn = true; });
+  frame.addEventListener("pointerleave", () => { pointerIn = false; });
+  document.addEventListener("keydown", (e) => { tabbed = e.key === "Tab"; }, true);
+  document.addEventListener("focusin", (e) => { if (e.target !== frame) before = e.target; });
+  window.addEventListener("blur", () => {
+    setTimeout(() => {
+      if (document.activeElement !== frame || pointerIn || tabbed || !frame.isConnected) return;
+      if (before && before.isConnected) before.focus({ preventScroll: true });
+      else { frame.blur(); window.focus(); }
+    }, 0);
+  });
+}
+
 async function embedViewer(box, trialId) {
   try {
     const info = await api.get(`/trials/${trialId}/viewer`);
@@ -398,7 +420,9 @@ async function embedViewer(box, trialId) {
       box.append(stateBlock("empty", "3D view", "The 3D viewer is not running beside this app (GAITLOOP_VIEWER_ENABLED)."));
       return;
     }
-    box.append(h("iframe.viewer-frame", { src: info.url, title: "3D view of the orthosis legs, the expected effect and the reward landscape", loading: "lazy" }));
+    const frame = h("iframe.viewer-frame", { src: info.url, title: "3D view of the orthosis legs, the expected effect and the reward landscape", loading: "lazy" });
+    box.append(frame);
+    keepFocusFromFrame(frame);
   } catch (err) {
     clear(box);
     box.append(stateBlock("error", "3D view unavailable", describe(err)));
