@@ -100,7 +100,8 @@ def test_concurrent_jobs_run_exactly_once(cluster) -> None:
             break
         assert time.monotonic() < deadline, states
         time.sleep(0.5)
-    assert states == ["succeeded"] * 4
+    errors = [clients[0].get(f"{API}/jobs/{j}").json().get("error") for j in ids]
+    assert states == ["succeeded"] * 4, errors
     with engine.connect() as conn:
         after = conn.execute(text("SELECT count(*) FROM models")).scalar()
         started = conn.execute(text(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core.model import Hyperparameters, train_model
@@ -55,11 +56,31 @@ def train_and_store(
         progress(0.55, "fitting the forward model and its bootstrap ensemble")
         model = train_forward(dataset, model, seed=int(params.get("seed", 0)))
     metrics = getattr(model, "metrics", None)
+    parameters = model.to_dict()
+    for attempt in range(_VERSION_ATTEMPTS):
+        try:
+            return _store(factory, hyper, strategy, snapshot, parameters, metrics, created_by_id,
+                          activate)
+        except IntegrityError:
+            # two jobs finishing at once on PostgreSQL read the same highest version number;
+            # the second one's unique version is refused, and it numbers again
+            if attempt == _VERSION_ATTEMPTS - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+_VERSION_ATTEMPTS = 5
+
+
+def _store(factory: sessionmaker[Session], hyper: Hyperparameters, strategy: str,
+           snapshot: dict[str, Any], parameters: dict[str, Any], metrics: Any,
+           created_by_id: int | None, activate: bool) -> ModelVersion:
+    """Store a trained model as the next version (one transaction)."""
     with factory.begin() as session:
         row = ModelVersion(
             version=next_version(session), status="ready", strategy=strategy,
             hyperparameters=_hyper_dict(hyper), training_snapshot=snapshot,
-            parameters=model.to_dict(), metrics=metrics if isinstance(metrics, dict) else None,
+            parameters=parameters, metrics=metrics if isinstance(metrics, dict) else None,
             created_by_id=created_by_id,
         )
         session.add(row)
