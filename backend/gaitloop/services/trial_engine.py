@@ -309,9 +309,8 @@ class TrialEngine:
             ctx = trial_context(session, rt.trial_id)
             if ctx is None or not ctx.awaiting or ctx.step_index != step_index:
                 return  # finished, or settings changed meanwhile: this measurement is nobody's
-            rated = ctx.condition_id is not None and phase_ratings(session, ctx.condition_id) is not None
             recommendation = (recommend(session, ctx, features)
-                              if rated or not ctx.reads_ratings else None)
+                              if _ready(session, ctx, with_ratings=True) else None)
         with self.factory.begin() as session:
             mark_urgent(session)  # SQLite: ahead of the request writes waiting for the lock
             if not _record_measurement(session, ctx, features, recommendation):
@@ -355,8 +354,7 @@ class TrialEngine:
             if (ctx is None or not ctx.awaiting or ctx.step_index != step_index
                     or ctx.measured_features is None):
                 return False
-            if with_ratings and ctx.reads_ratings and (
-                    ctx.condition_id is None or phase_ratings(session, ctx.condition_id) is None):
+            if not _ready(session, ctx, with_ratings=with_ratings):
                 return False
             recommendation = recommend(session, ctx, ctx.measured_features,
                                        with_ratings=with_ratings)
@@ -366,6 +364,14 @@ class TrialEngine:
                 return False  # another request recommended first
             _publish_recommendation(session, ctx, recommendation)
         return True
+
+
+def _ready(session: Session, ctx: TrialContext, *, with_ratings: bool) -> bool:
+    """The strategy may be asked now: it does not wait for ratings (or is asked without them),
+    or the step's walk is rated in all four phases."""
+    if not (with_ratings and ctx.reads_ratings):
+        return True
+    return ctx.condition_id is not None and phase_ratings(session, ctx.condition_id) is not None
 
 
 def _publish_recommendation(session: Session, ctx: TrialContext, rec: dict[str, Any]) -> None:
