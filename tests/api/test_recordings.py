@@ -127,11 +127,11 @@ def _bad(lines: list[str], row: int, col: int, value: str) -> str:
         (lambda ls: _bad(ls, 120, 2, "130"), "gait_index", ["row 120", "column 2", "[0, 100]"]),
         (lambda ls: _bad(ls, 300, 1, "2.5"), "time", ["row 30", "time"]),
         (lambda ls: _bad(ls, 1, 4, "hip_angel_right"), "hip_angel_right", ["row 1", "column 4", "unknown channel"]),
-        (lambda ls: _bad(ls, 2, 3, "deg"), "hip_angle_left", ["row 2", "column 3", "rad"]),
+        (lambda ls: _bad(ls, 2, 3, "furlong"), "hip_angle_left", ["row 2", "column 3", "rad"]),
         (lambda ls: _bad(ls, 2, 7, "kg"), "hip_torque_left", ["row 2", "column 7", "N·m"]),
         (lambda ls: _bad(ls, 1, 3, "gait_index"), "gait_index", ["row 1", "column 3", "twice"]),
         (lambda ls: "\n".join(ls[:10] + [ls[10] + ",1.0"] + ls[11:]), "row", ["row 11", "15 values", "14 columns"]),
-        (lambda ls: "\n".join(ls[:1502]), "time", ["transient"]),
+        (lambda ls: "\n".join(ls[:1502]), "transient_s", ["row 1502", "column 1 (time)", "transient_s = 15 s"]),
         (lambda ls: "\n".join(ls[:3]), "row", ["two rows"]),
         (lambda ls: "\n".join(",".join(c for i, c in enumerate(line.split(",")) if i != 9) for line in ls),
          "knee_angle_right", ["missing channel"]),
@@ -143,10 +143,11 @@ def _bad(lines: list[str], row: int, col: int, value: str) -> str:
          "too-few-rows", "missing-channel", "no-delimiter", "empty-file"],
 )
 def test_bad_csv_is_422_naming_row_and_column(therapist, condition_id, db_session_factory, mutate, field, expected) -> None:  # type: ignore[no-untyped-def]
-    res = _upload(therapist, condition_id, mutate(_example_lines()))
+    res = _upload(therapist, condition_id, mutate(_example_lines()), filename="walk-17.csv")
     assert res.status_code == 422, res.text
     err = res.json()["error"]
     assert err["code"] == "invalid_recording" and err["field"] == field, err
+    assert err["message"].startswith("walk-17.csv: row "), err["message"]
     for text in expected:
         assert text in err["message"], (text, err["message"])
     assert _nothing_stored(db_session_factory, condition_id)
@@ -172,7 +173,7 @@ def test_low_sample_rate_and_sawtooth_rules(therapist, condition_id) -> None:  #
         ({"sample_rate": 100, "channels": {"gait_index": [1, "x"]}}, "channels.gait_index",
          "channels.gait_index[1]"),
         ({"sample_rate": 100, "channels": {"elbow": [1, 2]}}, "channels.elbow", "unknown channel"),
-        ({"sample_rate": 100, "channels": {}, "units": {"hip_angle_left": "deg"}}, "hip_angle_left",
+        ({"sample_rate": 100, "channels": {}, "units": {"hip_angle_left": "furlong"}}, "hip_angle_left",
          "rad"),
         ({"sample_rate": 100, "channels": {}, "extra": 1}, "extra", "unknown key"),
     ],
@@ -224,3 +225,87 @@ def test_device_upload_is_marked_device(api_app, client_as, condition_id) -> Non
 def test_missing_recording_is_404(therapist, condition_id) -> None:  # type: ignore[no-untyped-def]
     res = therapist.get(f"{API}/conditions/{condition_id}/recording")
     assert res.status_code == 404
+
+
+def _foreign(lines: list[str]) -> str:
+    """The example as another system writes it: other names, degrees, N·mm, time in ms."""
+    names = lines[0].split(",")
+    data = np.loadtxt(lines[2:], delimiter=",")
+    header, scale = [], []
+    for n in names:
+        if n == "time":
+            header.append("Time [ms]"), scale.append(1e3)
+        elif "angle" in n:
+            header.append(n.replace("_left", "_l").replace("_right", "_r") + " [deg]")
+            scale.append(180 / np.pi)
+        elif "torque" in n:
+            header.append(f"{n} [N·mm]"), scale.append(1e3)
+        else:
+            header.append("GI" if n == "gait_index" else n), scale.append(1.0)
+    rows = [",".join(f"{v:.17g}" for v in row) for row in data * np.array(scale)]
+    return "\n".join([",".join(header), *rows])
+
+
+def test_foreign_names_and_units_store_si_and_the_same_features(therapist, client_as) -> None:  # type: ignore[no-untyped-def]
+    def condition(client):  # type: ignore[no-untyped-def]
+        session = new_session(client, new_subject(client)["id"])
+        return client.post(f"{API}/sessions/{session['id']}/conditions",
+                           json={"settings": IPG}).json()["id"]
+
+    si = _upload(therapist, condition(therapist), EXAMPLE.read_bytes()).json()
+    renamed = _foreign(_example_lines()).replace("knee_torque_right [N·mm]", "KTR [N·mm]")
+    res = _upload(therapist, condition(therapist), renamed,
+                  channel_map=json.dumps({"KTR": "knee_torque_right"}))
+    assert res.status_code == 201, res.text
+    got = res.json()
+    assert got["channels"] == si["channels"]
+    for phase, values in si["features"]["mean"].items():
+        for name, value in values.items():
+            assert got["features"]["mean"][phase][name] == pytest.approx(value, rel=1e-6, abs=1e-9)
+
+
+def test_transient_zero_vs_fifteen_changes_and_records_the_features(therapist, client_as, db_session_factory) -> None:  # type: ignore[no-untyped-def]
+    def condition():  # type: ignore[no-untyped-def]
+        session = new_session(therapist, new_subject(therapist)["id"])
+        return therapist.post(f"{API}/sessions/{session['id']}/conditions",
+                              json={"settings": IPG}).json()["id"]
+
+    default = _upload(therapist, condition(), EXAMPLE.read_bytes()).json()["features"]
+    steady_id = condition()
+    steady = _upload(therapist, steady_id, EXAMPLE.read_bytes(), transient_s=0).json()["features"]
+    assert default["skip_s"] == 15.0 and steady["skip_s"] == 0.0
+    assert steady["n_cycles"]["right"] > default["n_cycles"]["right"]
+    assert steady["mean"] != default["mean"]
+    with db_session_factory() as db:
+        row = db.scalar(select(Recording).where(Recording.condition_id == steady_id))
+        audit = db.scalar(select(AuditEntry).where(AuditEntry.action == "recording.create",
+                                                   AuditEntry.entity_id == str(row.id)))
+    assert row.features["skip_s"] == 0.0 and audit.after["transient_s"] == 0.0
+
+
+@pytest.mark.parametrize(("transient", "text"), [
+    (-1, "transient_s: -1.0 s; the transient is a number of seconds ≥ 0"),
+    (20, "row 2002, column 1 (time): transient_s = 20 s is not shorter than the recording (20 s)"),
+    (25, "transient_s = 25 s is not shorter"),
+])
+def test_bad_transient_is_refused_naming_the_parameter(therapist, condition_id, db_session_factory, transient, text) -> None:  # type: ignore[no-untyped-def]
+    res = _upload(therapist, condition_id, EXAMPLE.read_bytes(), transient_s=transient,
+                  filename="walk.csv")
+    assert res.status_code == 422, res.text
+    err = res.json()["error"]
+    assert err["field"] == "transient_s" and err["message"].startswith("walk.csv: ")
+    assert text in err["message"], err["message"]
+    assert _nothing_stored(db_session_factory, condition_id)
+
+
+def test_bad_channel_map_parameter_and_file_name_from_content_disposition(therapist, condition_id, db_session_factory) -> None:  # type: ignore[no-untyped-def]
+    res = _upload(therapist, condition_id, EXAMPLE.read_bytes(), channel_map="{oops")
+    assert res.status_code == 422 and res.json()["error"]["field"] == "channel_map"
+    res = _upload(therapist, condition_id, EXAMPLE.read_bytes(),
+                  channel_map=json.dumps({"gait_index": "gait"}))
+    assert res.status_code == 422
+    assert "column 'gait_index' → 'gait': unknown channel" in res.json()["error"]["message"]
+    headers = {**CSV, "Content-Disposition": 'attachment; filename="lokomat 3.csv"'}
+    res = _upload(therapist, condition_id, _bad(_example_lines(), 57, 3, "abc"), headers=headers)
+    assert res.json()["error"]["message"].startswith("lokomat 3.csv: row 57, column 3")
+    assert _nothing_stored(db_session_factory, condition_id)

@@ -11,18 +11,26 @@ from __future__ import annotations
 
 import hashlib
 import io
+import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from gaitloop.core.features import DEFAULT_SKIP_S, extract_features
+from gaitloop.core.features import extract_features
+from gaitloop.core.protocol import TRANSIENT_S
 from gaitloop.core.signals import CHANNEL_UNITS, RecordingError
 from gaitloop.db.models import Condition, Recording
 from gaitloop.services.audit import Actor, record
 from gaitloop.services.feature_store import features_to_json
-from gaitloop.services.recording_formats import UploadError, parse_upload
+from gaitloop.services.recording_formats import (
+    UploadError,
+    located_error,
+    parse_upload,
+    with_file_name,
+)
 from gaitloop.services.recording_store import decode_recording, encode_recording
 
 __all__ = ["UploadError", "metadata", "recording_csv", "recording_of", "store_upload"]
@@ -39,25 +47,53 @@ def store_upload(
     raw: bytes,
     fmt: str,
     sample_rate: float | None = None,
+    *,
+    transient_s: float = TRANSIENT_S,
+    channel_map: Mapping[str, str] | None = None,
+    filename: str | None = None,
 ) -> Recording:
     """Validate ``raw`` (``fmt`` csv | json), compute features and store it for ``condition``.
 
-    Raises UploadError (422, or 409 when the condition already has a recording).
+    Args:
+        db: the unit of work (nothing is added to it unless every check passed).
+        actor: who uploads (a person or a device token).
+        condition: the condition the recording belongs to (one recording per condition).
+        raw: the uploaded file's bytes.
+        fmt: ``csv`` or ``json``.
+        sample_rate: Hz; see :func:`parse_upload`.
+        transient_s: seconds at the start left out of the features (≥ 0 and shorter than the
+            recording; 0 for a recording of the steady walk only). Stored as ``skip_s``.
+        channel_map: ``{file column: gaitloop channel}``, see :func:`parse_upload`.
+        filename: the uploaded file's name; every error message starts with it.
+
+    Raises:
+        UploadError (422, or 409 when the condition already has a recording).
     """
     if recording_of(db, condition.id) is not None:
-        raise UploadError(f"condition {condition.id} already has a recording; recordings are "
-                          "not replaced", "condition_id", status=409)
-    parsed = parse_upload(raw, fmt, sample_rate)
+        raise with_file_name(UploadError(
+            f"condition {condition.id} already has a recording; recordings are not replaced",
+            "condition_id", status=409), filename)
+    if isinstance(transient_s, bool) or not math.isfinite(transient_s) or transient_s < 0:
+        raise with_file_name(UploadError(
+            f"transient_s: {transient_s!r} s; the transient is a number of seconds ≥ 0",
+            "transient_s"), filename)
+    parsed = parse_upload(raw, fmt, sample_rate, channel_map=channel_map, filename=filename)
     rec = parsed.recording
+    if transient_s >= rec.duration_s:
+        raise with_file_name(UploadError(
+            f"{parsed.locate(rec.n_samples - 1, 'time')}: transient_s = {transient_s:g} s is "
+            f"not shorter than the recording ({rec.duration_s:g} s)", "transient_s"), filename)
     try:
-        features = extract_features(rec, DEFAULT_SKIP_S)
+        features = extract_features(rec, float(transient_s))
     except RecordingError as exc:
-        raise UploadError(f"features cannot be computed: {exc}", exc.channel) from None
+        err = located_error(exc, parsed.locate, f"features cannot be computed with transient_s = "
+                                           f"{transient_s:g} s: ")
+        raise with_file_name(err, filename) from None
     enc = encode_recording(rec)
     row = Recording(
         condition_id=condition.id, source="device" if actor.kind == "device" else "upload",
         sample_rate=enc.sample_rate, n_samples=enc.n_samples, channels=enc.channels,
-        data=enc.data, sha256=enc.sha256, features=features_to_json(features, DEFAULT_SKIP_S),
+        data=enc.data, sha256=enc.sha256, features=features_to_json(features, transient_s),
     )
     db.add(row)
     db.flush()
@@ -65,6 +101,9 @@ def store_upload(
         "condition_id": condition.id, "source": row.source, "format": parsed.format,
         "sample_rate": row.sample_rate, "n_samples": row.n_samples, "channels": row.channels,
         "sha256": row.sha256, "file_sha256": hashlib.sha256(raw).hexdigest(), "bytes": len(raw),
+        "filename": filename, "transient_s": float(transient_s),
+        "channel_map": dict(channel_map) if channel_map else None,
+        "converted_units": parsed.converted or None,
     })
     return row
 

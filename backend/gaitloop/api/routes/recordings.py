@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import re
 from typing import Literal
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -15,6 +17,7 @@ from gaitloop.api.lookup import service_error
 from gaitloop.api.routes.sessions import get_condition_or_404
 from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.recordings import RecordingOut
+from gaitloop.core.protocol import TRANSIENT_S
 from gaitloop.services import recordings as recording_service
 
 router = APIRouter(route_class=TransactionRoute, tags=["recordings"])
@@ -61,6 +64,30 @@ def _format(request: Request, explicit: str | None) -> str:
                    "(or give ?format=csv|json)", "content-type")
 
 
+def _channel_map(text: str | None) -> dict[str, str] | None:
+    """The ``channel_map`` query parameter: a JSON object {file column: gaitloop channel}."""
+    if text is None or not text.strip():
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise APIError(422, "invalid", f"channel_map: not JSON ({exc.msg})", "channel_map") \
+            from None
+    if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
+        raise APIError(422, "invalid", 'channel_map: a JSON object {"file column": "channel"}',
+                       "channel_map")
+    return value
+
+
+def _file_name(request: Request, explicit: str | None, fmt: str) -> str:
+    """The uploaded file's name: ``?filename=``, the Content-Disposition filename, or a stand-in."""
+    if explicit and explicit.strip():
+        return explicit.strip()
+    disposition = request.headers.get("content-disposition", "")
+    match = re.search(r'filename="?([^";]+)"?', disposition)
+    return match.group(1).strip() if match else f"the uploaded {fmt.upper()} file"
+
+
 @router.post("/conditions/{condition_id}/recording", response_model=RecordingOut,
              status_code=201, summary="Upload the condition's recording (CSV or JSON)")
 def upload(
@@ -68,17 +95,27 @@ def upload(
     request: Request,
     sample_rate: float | None = Query(None, gt=0, description="Hz; CSV without a time column"),
     format: Literal["csv", "json"] | None = Query(None, description="override Content-Type"),
+    transient_s: float = Query(TRANSIENT_S, description="s left out of the features at the start "
+                               "(0 for a recording of the steady walk only)"),
+    channel_map: str | None = Query(None, description='JSON {"file column": "channel"}'),
+    filename: str | None = Query(None, max_length=255,
+                                 description="the file's name, for error messages"),
     principal: Principal = Depends(uploader),
     raw: bytes = Depends(upload_body),
     db: Session = Depends(get_db, scope="function"),
 ) -> RecordingOut:
-    """Validated (the rules of docs/data-formats.md), features computed (Table II), stored
-    compressed with a checksum. A bad file gets 422 naming the row/column and the rule; nothing is
+    """Validated (the rules of docs/data-formats.md), channels renamed (channel map, aliases),
+    units converted to SI, features computed (Table II) after ``transient_s``, stored compressed
+    with a checksum. A bad file gets 422 naming the file, row, column and rule; nothing is
     stored."""
     condition = get_condition_or_404(db, condition_id)
     fmt = _format(request, format)
+    name = _file_name(request, filename, fmt)
+    mapping = _channel_map(channel_map)
     try:
-        row = recording_service.store_upload(db, principal, condition, raw, fmt, sample_rate)
+        row = recording_service.store_upload(
+            db, principal, condition, raw, fmt, sample_rate, transient_s=transient_s,
+            channel_map=mapping, filename=name)
     except recording_service.UploadError as exc:
         err = service_error(exc)
         if err.status == 422:
