@@ -11,11 +11,14 @@ steady_state                eq. (7): SteadyStateModel, fit_steady_state (with in
 control, strategies         eq. (6) + selection: recommend, Recommendation, StepContext,
                             Recommender, choose_step, step_recommendation; paper / mean_reversion /
                             random strategies
-dataset, model              Dataset; Hyperparameters, TrainedModel, train_model
+dataset, model              Dataset (from_arrays, from_frame); Hyperparameters, TrainedModel,
+                            train_model
 hyperparameters, fitting    Hyperparameters; the reward fits shared by model, crossval and forward
 forward/                    the shipped strategy: forward model, IPG estimate and posterior,
                             ForwardConfig, ForwardBundle, train_forward, ForwardRecommender
 evaluation, crossval        Tables III–V, cross_validate
 trials                      Table VII: TrialRecord, StepRecord, table7
+runner                      the closed loop with any plant, rater and strategy: Plant, Rater,
+                            run_loop, to_records (gaitloop.library gathers the public API)
 synthetic                   a small synthetic study for tests, benchmarks and examples
 """

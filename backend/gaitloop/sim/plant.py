@@ -19,6 +19,9 @@ After a setting change the reference ramps over ``ramp_s`` and the subject's ton
 elevated level with τ ≈ 6 strides (the transient). Signals are generated as a pure function of the
 sample index within a setting segment, with randomness drawn from counter-based blocks, so that a
 recording streamed in chunks equals the same recording produced at once.
+
+The virtual Lokomat is a :class:`gaitloop.core.runner.Plant` (``walk``, and ``ground_truth`` from
+:mod:`gaitloop.sim.ground_truth`), so the core's closed loop runs it.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from gaitloop.core.settings import SETTINGS, as_array
 from gaitloop.core.signals import Recording, channel_name
 
 from .dynamics import contact_jacobian, leg_parameters, load_weight, passive_torques
+from .ground_truth import ground_truth
 from .observables import _calibration, _preferred_at, _swing_geometry, observe
 from .physiology import (
     C_GRID,
@@ -354,6 +358,18 @@ class VirtualLokomat:
         """Walk for ``duration_s`` seconds from now and return the recording (time from 0)."""
         n = int(round(duration_s * self.config.sample_rate))
         return concat_blocks([self.advance(n)])
+
+    # --- the core Plant protocol (gaitloop.core.runner) ---------------------------------------
+    def walk(self, settings, seconds: float) -> Recording:
+        """Apply ``settings`` (7,) physical and walk ``seconds`` s from now
+        (:class:`gaitloop.core.runner.Plant`): :meth:`set_settings`, then :meth:`record`."""
+        self.set_settings(settings)
+        return self.record(seconds)
+
+    def ground_truth(self, settings) -> float:
+        """The simulator's ground-truth index of the subject's gait at ``settings`` (7,)
+        (:mod:`gaitloop.sim.ground_truth`; lower is better)."""
+        return ground_truth(self.subject, as_array(settings)).index
 
     def stream(
         self, duration_s: float, chunk_s: float = 0.5, *, realtime: bool = False, speedup: float = 1.0

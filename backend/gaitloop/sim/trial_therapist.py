@@ -7,7 +7,8 @@ kept the subject walking while deciding).
 
 :func:`gaitloop.sim.trials.run_trial` and a scripted rater of a live trial (which posts the same
 ratings and answers through the API) use this one class, so both draw the same random numbers in
-the same order and a live virtual trial can replay a simulated one exactly.
+the same order and a live virtual trial can replay a simulated one exactly. It is a
+:class:`gaitloop.core.runner.Rater`, the rater of the core's closed loop.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ OBSERVATION_THRESHOLD = 0.8
 
 
 class TrialTherapist:
-    """One virtual therapist watching one subject through a trial.
+    """One virtual therapist watching one subject through a trial (a core ``Rater``).
 
     Args:
         subject: the virtual subject on the treadmill.

@@ -1,12 +1,12 @@
 """Closed-loop trials on the simulator (paper §VI).
 
-A trial starts a virtual subject at a Table VI scenario. At every step the plant walks the current
-settings (15 s transient + 60 s), the features are extracted as from a real recording, the virtual
-therapist rates the four phases and reports what it sees; the recommender proposes one step (or
-stops); the therapist answers ✓/✗/? and applies the step. The trial ends at the recommender's stop
-or after ``cap`` adaptations. The therapist's "physiological" mark is all four phases rated 3; when
-the strategy stops, the therapist watches the final settings for one more bout before judging
-(the paper's therapists kept the subject walking while deciding).
+A trial starts a virtual subject at a Table VI scenario and runs the core's closed loop
+(:func:`gaitloop.core.runner.run_loop`) with the virtual Lokomat as the plant and the virtual
+therapist (:class:`~gaitloop.sim.trial_therapist.TrialTherapist`) as the rater: at every step the
+plant walks the current settings (15 s transient + 60 s), the features are extracted as from a
+real recording, the therapist rates the four phases and reports what it sees; the recommender
+proposes one step (or stops); the therapist answers ✓/✗/? and the step is applied. The trial ends
+at the recommender's stop or after ``cap`` adaptations.
 
 Per trial we record the ratings sums, responses, the first adaptation after which the therapist
 judged the gait physiological (for APT), and the independent ground-truth index at start and end.
@@ -15,23 +15,20 @@ judged the gait physiological (for APT), and the independent ground-truth index 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from itertools import pairwise
 
 import numpy as np
 
-from gaitloop.core.features import extract_features
-from gaitloop.core.protocol import TRANSIENT_S, WALK_S
-from gaitloop.core.settings import SETTING_KEYS, as_array
-from gaitloop.core.trials import StepRecord, TrialRecord
+from gaitloop.core.runner import TrialResult, TrialStep, run_loop, to_record, to_records
+from gaitloop.core.runner import step_context as make_context
+from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.core.trials import summarise as core_summarise
 
-from .ground_truth import ground_truth
 from .physiology import ipg_settings
 from .plant import VirtualLokomat
 from .protocols import Scenario, scenario_settings
 from .subjects import Subject, chart_body
-from .therapist import VirtualTherapist, is_physiological
+from .therapist import VirtualTherapist
 from .trial_therapist import TrialTherapist
 
 # Ground-truth changes smaller than this count as "unchanged" (index units; the index is a
@@ -41,59 +38,6 @@ GT_TIE = 1e-6
 
 __all__ = ["TrialResult", "TrialStep", "calibration", "make_context", "run_trial", "seeded_trial",
            "summarise", "to_record", "to_records"]
-
-
-@dataclass
-class TrialStep:
-    """One measured state of a trial and what followed it."""
-
-    index: int
-    settings: np.ndarray
-    ratings: np.ndarray
-    physiological: bool
-    ground_truth: float
-    setting: str | None = None
-    direction: int = 0
-    response: str | None = None
-    stop: bool = False
-    confidence: float | None = None
-    unsure: bool | None = None
-    reason: str | None = None
-
-
-@dataclass
-class TrialResult:
-    subject: str
-    scenario: int
-    recommender: str
-    steps: list[TrialStep] = field(default_factory=list)
-
-    @property
-    def adaptations(self) -> int:
-        return sum(1 for s in self.steps if s.setting is not None)
-
-    @property
-    def reached_at(self) -> int | None:
-        """Adaptations applied before the therapist first judged the gait physiological."""
-        for s in self.steps:
-            if s.physiological:
-                return s.index
-        return None
-
-
-def make_context(features, settings, step_index, observations, locked=(), bounds=None,
-                 ratings=None, history=(), body=None):
-    """A core ``StepContext``; ``observations`` maps Table VI observation → salience 0..1,
-    ``ratings`` are the therapist's ratings of the current walk, ``history`` the trial's
-    earlier visits (core ``Visit``: settings, ratings, features), oldest first, and ``body`` the
-    subject's recorded (height m, mass kg) or None."""
-    from gaitloop.core.control import StepContext
-
-    height, mass = (None, None) if body is None else body
-    return StepContext(features=features, settings=settings, locked=frozenset(locked),
-                       bounds=bounds, step_index=step_index, observations=observations,
-                       ratings=None if ratings is None else np.asarray(ratings).copy(),
-                       history=tuple(history), height_m=height, mass_kg=mass)
 
 
 def run_trial(
@@ -106,59 +50,14 @@ def run_trial(
     cap: int = 20,
     walk_rng: np.random.Generator | None = None,
 ) -> TrialResult:
-    """Run one closed-loop trial (see module docstring)."""
-    from gaitloop.core.control import Visit
-
+    """Run one closed-loop trial of ``subject`` from ``scenario`` (see module docstring): the
+    virtual Lokomat seeded with ``seed``, ``therapist`` watching walks drawn from ``walk_rng``."""
     watcher = TrialTherapist(subject, therapist,
                              walk_rng or np.random.default_rng(np.random.SeedSequence([seed, 11])))
     u = scenario_settings(subject, scenario)
     plant = VirtualLokomat(subject, u, seed=seed)
-    result = TrialResult(subject.code, scenario.number, recommender.name)
-    visits: list = []  # the trial's earlier measured states (core Visit), given to the strategy
-    for index in range(cap + 1):
-        plant.set_settings(u)
-        rec = plant.record(WALK_S)
-        x = extract_features(rec, skip_s=TRANSIENT_S).mean_legs()
-        ratings = watcher.rate(u)
-        step = TrialStep(index, u.copy(), ratings, is_physiological(ratings), ground_truth(subject, u).index)
-        result.steps.append(step)
-        if index == cap:
-            break
-        ctx = make_context(x, u.copy(), index, watcher.observations(),
-                           ratings=ratings, history=visits, body=chart_body(subject))
-        visits.append(Visit(u.copy(), np.asarray(ratings).copy(), np.asarray(x).copy()))
-        rec_ = recommender.recommend(ctx)
-        step.confidence = getattr(rec_, "confidence", None)
-        step.unsure = getattr(rec_, "unsure", None)
-        step.reason = getattr(rec_, "reason", None)
-        if rec_.stop or rec_.setting is None:
-            step.stop = True
-            if not step.physiological:  # the therapist keeps watching the final settings once more
-                step.physiological = watcher.judge_final()
-            break
-        step.setting, step.direction = rec_.setting, int(rec_.direction)
-        step.response = watcher.respond(step.setting, step.direction)
-        proposed = getattr(rec_, "proposed", None)
-        if proposed is None:
-            raise ValueError(f"{recommender.name}: recommendation without proposed settings")
-        u = as_array(proposed)
-    return result
-
-
-def to_record(trial: TrialResult) -> TrialRecord:
-    """The core :class:`~gaitloop.core.trials.TrialRecord` of a simulated trial (every step rated;
-    the algorithm's stop is the strategy's, the physiological mark the virtual therapist's)."""
-    return TrialRecord(
-        subject=trial.subject, strategy=trial.recommender, scenario=trial.scenario,
-        steps=tuple(StepRecord(ratings_sum=float(np.sum(s.ratings)), response=s.response,
-                               algorithm_stop=s.stop, therapist_physiological=s.physiological,
-                               setting=s.setting, direction=s.direction)
-                    for s in trial.steps))
-
-
-def to_records(trials: Sequence[TrialResult]) -> list[TrialRecord]:
-    """:func:`to_record` of each trial, in order."""
-    return [to_record(t) for t in trials]
+    return run_loop(plant, watcher, recommender, u, cap=cap, subject=subject.code,
+                    scenario=scenario.number, body=chart_body(subject))
 
 
 def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
