@@ -13,6 +13,7 @@ from sqlalchemy import select
 
 from gaitloop.db.models import AuditEntry, Recording
 from tests.api.conftest import API, IPG, new_session, new_subject
+from tests.api.recording_helpers import assert_same_features
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "recording.csv"
 CSV = {"Content-Type": "text/csv"}
@@ -259,9 +260,7 @@ def test_foreign_names_and_units_store_si_and_the_same_features(therapist, clien
     assert res.status_code == 201, res.text
     got = res.json()
     assert got["channels"] == si["channels"]
-    for phase, values in si["features"]["mean"].items():
-        for name, value in values.items():
-            assert got["features"]["mean"][phase][name] == pytest.approx(value, rel=1e-6, abs=1e-9)
+    assert_same_features(got["features"], si["features"])
 
 
 def test_transient_zero_vs_fifteen_changes_and_records_the_features(therapist, client_as, db_session_factory) -> None:  # type: ignore[no-untyped-def]

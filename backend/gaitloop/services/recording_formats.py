@@ -320,25 +320,27 @@ def _is_units_row(cells: list[str], decimal_comma: bool) -> bool:
 
 
 def _matrix(rows: list[tuple[int, list[str]]], labels: list[str], fields: list[str],
-            decimal_comma: bool) -> np.ndarray:
+            keep: list[int], decimal_comma: bool) -> np.ndarray:
+    """The numbers of columns ``keep`` (0-based), shape (rows, len(keep)); others are not read."""
     width = len(labels)
     for line_no, cells in rows:
         if len(cells) != width:
             raise UploadError(f"row {line_no}: {len(cells)} values, the header has {width} "
                               "columns", "row")
     try:
-        cells_all = [c for _, cells in rows for c in cells]
+        cells_all = [cells[i] for _, cells in rows for i in keep]
         if decimal_comma:
             cells_all = [c.replace(",", ".") for c in cells_all]
-        return np.array(cells_all, dtype=float).reshape(len(rows), width)
+        return np.array(cells_all, dtype=float).reshape(len(rows), len(keep))
     except ValueError:
         pass
     for line_no, cells in rows:  # slow path only to locate the bad cell
-        for col, cell in enumerate(cells):
+        for col in keep:
             try:
-                _number(cell, decimal_comma)
+                _number(cells[col], decimal_comma)
             except ValueError:
-                what = "is empty" if not cell.strip() else f"{cell.strip()!r} is not a number"
+                cell = cells[col].strip()
+                what = "is empty" if not cell else f"{cell!r} is not a number"
                 raise UploadError(f"row {line_no}, column {col + 1} ({labels[col]}): {what}",
                                   fields[col]) from None
     raise UploadError("the values could not be read as numbers")  # pragma: no cover
@@ -391,9 +393,10 @@ def parse_csv(
         raise UploadError(f"row {head_no}: a recording needs at least two rows of samples",
                           "row")
     pairs = list(zip(head.names, head.channels, strict=True))
+    kept = [(i, c) for i, c in enumerate(head.channels) if c is not None]
     data = _matrix(body, [_label(n, c) for n, c in pairs], [c or n for n, c in pairs],
-                   decimal_comma)
-    columns = {c: data[:, i] * factors[c] for i, c in enumerate(head.channels) if c is not None}
+                   [i for i, _ in kept], decimal_comma)
+    columns = {c: data[:, j] * factors[c] for j, (_, c) in enumerate(kept)}
     line_numbers = [n for n, _ in body]
 
     def locate(index: int | None, channel: str | None) -> str:
@@ -501,11 +504,12 @@ def parse_json(
     return ParsedUpload(rec, "json", None, locate, converted)
 
 
-def with_file_name(exc: UploadError, filename: str | None) -> UploadError:
-    """``exc`` with its message prefixed by ``filename`` (unchanged without a name)."""
-    if not filename:
+def with_file_name(exc: ServiceError, filename: str | None) -> UploadError:
+    """``exc`` as an UploadError whose message starts with ``filename`` (when given)."""
+    if not filename and isinstance(exc, UploadError):
         return exc
-    return UploadError(f"{filename}: {exc}", exc.field, exc.status)
+    prefix = f"{filename}: " if filename else ""
+    return UploadError(f"{prefix}{exc}", exc.field, exc.status)
 
 
 def parse_upload(

@@ -14,15 +14,19 @@ from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
 from gaitloop.api.lookup import service_error
+from gaitloop.api.routes import channel_maps as channel_map_routes
 from gaitloop.api.routes.sessions import get_condition_or_404
 from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.recordings import RecordingOut
 from gaitloop.core.protocol import TRANSIENT_S
+from gaitloop.services import channel_maps as channel_map_service
 from gaitloop.services import recordings as recording_service
+from gaitloop.services.recording_formats import with_file_name
 
 router = APIRouter(route_class=TransactionRoute, tags=["recordings"])
 uploader = require_roles("therapist", "clinician", "device")
 reader = require_roles("therapist", "clinician", read=True)
+router.include_router(channel_map_routes.router)  # saved maps live with the uploads that use them
 DEFAULT_MAX_UPLOAD_BYTES = 64 * 1024 * 1024
 _FORMATS = {"text/csv": "csv", "application/csv": "csv", "text/plain": "csv",
             "application/json": "json"}
@@ -98,6 +102,8 @@ def upload(
     transient_s: float = Query(TRANSIENT_S, description="s left out of the features at the start "
                                "(0 for a recording of the steady walk only)"),
     channel_map: str | None = Query(None, description='JSON {"file column": "channel"}'),
+    channel_map_name: str | None = Query(None, max_length=64,
+                                         description="a saved channel map (GET /channel-maps)"),
     filename: str | None = Query(None, max_length=255,
                                  description="the file's name, for error messages"),
     principal: Principal = Depends(uploader),
@@ -111,11 +117,14 @@ def upload(
     condition = get_condition_or_404(db, condition_id)
     fmt = _format(request, format)
     name = _file_name(request, filename, fmt)
-    mapping = _channel_map(channel_map)
     try:
+        mapping = channel_map_service.merged_channel_map(db, channel_map_name,
+                                                         _channel_map(channel_map))
         row = recording_service.store_upload(
             db, principal, condition, raw, fmt, sample_rate, transient_s=transient_s,
             channel_map=mapping, filename=name)
+    except channel_map_service.ChannelMapNotFound as exc:
+        raise service_error(with_file_name(exc, name)) from None
     except recording_service.UploadError as exc:
         err = service_error(exc)
         if err.status == 422:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
 from gaitloop.api.schemas.common import UTCTime
 
-__all__ = ["RecordingOut"]
+__all__ = ["ChannelMapIn", "ChannelMapOut", "RecordingOut"]
 
 
 class RecordingOut(BaseModel):
@@ -23,3 +23,22 @@ class RecordingOut(BaseModel):
     created_at: UTCTime
     features: dict[str, Any] | None = Field(
         description="Table II features: mean of legs and per leg, per phase (feature_store)")
+
+
+class ChannelMapIn(BaseModel):
+    """A channel map to save: ``{file column: gaitloop channel}`` (``""`` ignores a column)."""
+
+    name: str = Field(min_length=1, max_length=64, description="unique; uploads name it")
+    scope: Literal["device", "site"] = Field(description="one device's files, or the site's")
+    device_id: int | None = Field(None, description="the device's service-token id (scope device)")
+    mapping: dict[str, str] = Field(description="{file column: channel}, e.g. {\"HipL\": "
+                                                "\"hip_angle_left\"}")
+
+
+class ChannelMapOut(BaseModel):
+    id: int
+    name: str
+    scope: str
+    device_id: int | None
+    mapping: dict[str, str]
+    created_at: UTCTime

@@ -8,7 +8,14 @@ from gaitloop.db.models.audit import AuditEntry
 from gaitloop.db.models.exports import StudyExport, StudyExportChunk
 from gaitloop.db.models.learning import Job, ModelVersion
 from gaitloop.db.models.security import LoginAttempt
-from gaitloop.db.models.study import Condition, Rating, Recording, StudySession, Subject
+from gaitloop.db.models.study import (
+    ChannelMap,
+    Condition,
+    Rating,
+    Recording,
+    StudySession,
+    Subject,
+)
 from gaitloop.db.models.trials import Event, Trial, TrialStep
 
 ROLES = ("therapist", "clinician", "researcher", "admin")
@@ -17,6 +24,7 @@ __all__ = [
     "ROLES",
     "AuditEntry",
     "AuthSession",
+    "ChannelMap",
     "Condition",
     "Event",
     "Job",

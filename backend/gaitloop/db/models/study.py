@@ -123,6 +123,31 @@ class Recording(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
+class ChannelMap(Base):
+    """A saved channel map for recording uploads: ``{file column: gaitloop channel}``.
+
+    ``scope`` is ``device`` (the map of one robot adapter's files; ``device_id`` is its service
+    token) or ``site`` (``device_id`` empty). An upload names a map by ``name``.
+    """
+
+    __tablename__ = "channel_maps"
+    __table_args__ = (
+        CheckConstraint("scope IN ('device', 'site')", name="scope"),
+        CheckConstraint("(scope = 'device' AND device_id IS NOT NULL) OR "
+                        "(scope = 'site' AND device_id IS NULL)", name="device"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    scope: Mapped[str] = mapped_column(String(8))
+    device_id: Mapped[int | None] = mapped_column(
+        ForeignKey("service_tokens.id", ondelete="CASCADE"), index=True
+    )
+    mapping: Mapped[dict[str, str]] = mapped_column(JSONType, doc="{file column: channel}")
+    created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
 class Rating(Base):
     """One rater's rating of one phase of one condition (1–3, paper §IV-B).
 
