@@ -13,6 +13,7 @@ import { settingsEditor } from "../components/settings-editor.js";
 import { settingsTable } from "../components/settings-table.js";
 import { subjectForm } from "../components/subject-form.js";
 import { phaseTimer } from "../components/phase-timer.js";
+import { recordingUpload } from "../components/recording-upload.js";
 
 export async function mount(root, ctx, params) {
   if (params[0] === "session" && params[1]) return mountSession(root, ctx, Number(params[1]));
@@ -131,6 +132,8 @@ async function mountSession(root, ctx, sessionId) {
   const saveNote = h("p.small", { "aria-live": "polite", "data-testid": "save-note" });
   const pads = ratingPads(meta, { idPrefix: "cpad", onChange: () => updateSave() });
   const plot = jointPlot(meta, { emptyTitle: "No live signal yet", emptyDetail: "Switch on the virtual patient to walk this set on the virtual Lokomat, or upload the robot's recording to the condition." });
+  const recUpload = recordingUpload(meta, { conditionId: () => protocol.sets.find((x) => x.set === selected).condition_id,
+    onStored: () => toast(`Recording of set ${selected} stored.`, "ok") });
   // the virtual patient: walks the selected set, streams live angles, stores the recording
   let walkStream = null;
   const walkNote = h("p.small", { "aria-live": "polite", "data-testid": "walk-note" });
@@ -149,7 +152,7 @@ async function mountSession(root, ctx, sessionId) {
           h("p.small.muted", "Blinded: you see only your own ratings; other raters' ratings stay hidden."),
           pads.el, h("div.row", saveBtn, nextBtn), saveLock, saveNote, padsHelp(), h("p.kbd-help", h("kbd", "Enter"), " save · ", h("kbd", "N"), " next set · ", h("kbd", "Space"), " start set / skip transient"))),
       h("section.card", { "aria-labelledby": "cplot-title" }, h("h2", { id: "cplot-title" }, "Joint angles"),
-        closed ? null : h("div.row", walkBtn, walkSpeed), walkNote, plot.el))));
+        closed ? null : h("div.row", walkBtn, walkSpeed), walkNote, plot.el, closed ? null : recUpload.el))));
 
   // Save follows the pads: locked during the transient (the walking is not steady yet)
   function updateSave() {
@@ -234,6 +237,7 @@ async function mountSession(root, ctx, sessionId) {
   function select(n) {
     selected = n;
     timer.reset();
+    recUpload.reset();
     renderList();
     renderSet();
     if (walkStream) {
