@@ -40,9 +40,10 @@ def test_session_and_condition_store_all_nine_settings(therapist, db_session_fac
     ("settings", "field", "rule"),
     [
         ({**IPG, "knee_rom": 80}, "settings.knee_rom", "device range"),
-        ({**IPG, "knee_rom": 58}, "settings.knee_rom", "grid"),
-        ({**IPG, "orthosis_speed": 0.605}, "settings.orthosis_speed", "grid"),
-        ({**IPG, "bws": 27}, "settings.bws", "grid"),
+        ({**IPG, "knee_rom": 58}, "settings.knee_rom", "not a device value (the 3 deg increments"),
+        ({**IPG, "orthosis_speed": 0.605}, "settings.orthosis_speed", "not a device value"),
+        ({**IPG, "bws": 27.35}, "settings.bws", "not a device value (0.1 kg resolution)"),
+        ({**IPG, "bws": 85.1}, "settings.bws", "outside the device range 0–85"),
         ({**IPG, "hip_offset": -6}, "settings.hip_offset", "device range"),
         ({**IPG, "knee_rom": 71}, "settings.knee_rom", "safety bounds"),
         ({**IPG, "guidance_force": 102}, "settings.guidance_force", "device range"),
@@ -58,6 +59,28 @@ def test_condition_settings_rules(therapist, settings, field, rule) -> None:  # 
     err = res.json()["error"]
     assert err["field"] == field and rule in err["message"], err
     assert therapist.get(f"{API}/sessions/{session['id']}").json()["conditions"] == []
+
+
+def test_body_weight_support_is_continuous_at_0_1_kg(therapist) -> None:  # type: ignore[no-untyped-def]
+    """Table I: BWS is continuous; any 0.1-kg value in range is a current setting, an IPG and a
+    safety bound, and Table VIII's BWS sets keep the IPG's offset from the 5-kg grid."""
+    subject = new_subject(therapist, weight_kg=70, physiological_settings=None,
+                          safety_bounds={"bws": [12.3, 60.0]})
+    session = new_session(therapist, subject["id"])
+    for bws in (27.0, 27.3, 12.3):
+        res = therapist.post(f"{API}/sessions/{session['id']}/conditions",
+                             json={"settings": {**IPG, "bws": bws}})
+        assert res.status_code == 201, res.text
+        assert res.json()["settings"]["bws"] == bws
+    res = therapist.post(f"{API}/sessions/{session['id']}/conditions",
+                         json={"settings": {**IPG, "bws": 12.2}})
+    assert res.status_code == 422 and "safety bounds 12.3–60" in res.json()["error"]["message"]
+    planned = new_session(therapist, subject["id"], protocol="table8",
+                          ipg_settings={**IPG, "bws": 27.3})
+    bws = {c["protocol_set"]: c["settings"]["bws"] for c in planned["conditions"]}
+    # ±15 / ±30 % of 70 kg = ±10.5 / ±21 kg → ±2 / ±4 steps of 5 kg from 27.3; −21 clips to 12.3
+    assert (bws[1], bws[10], bws[11], bws[12]) == (27.3, 37.3, 47.3, 17.3)
+    assert bws[13] == 12.3 and planned["conditions"][12]["plan"]["clipped"]
 
 
 def test_session_input_rules(therapist) -> None:  # type: ignore[no-untyped-def]

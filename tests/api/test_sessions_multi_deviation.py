@@ -40,7 +40,7 @@ def test_multi_deviation_session_has_32_sets_of_2_to_4_small_moves(therapist) ->
             spec = setting(k)
             steps = (c["settings"][k] - IPG[k]) / spec.step
             assert abs(steps - round(steps)) < 1e-6 and 1 <= abs(round(steps)) <= 3
-            assert spec.lo <= c["settings"][k] <= spec.hi and spec.on_grid(c["settings"][k])
+            assert spec.lo <= c["settings"][k] <= spec.hi and abs(spec.snap(c["settings"][k]) - c["settings"][k]) < 1e-9
             if k in BOUNDS:
                 assert BOUNDS[k][0] <= c["settings"][k] <= BOUNDS[k][1]
         if "bws" in moved:  # recorded as % of the 70-kg body weight, as for Table VIII

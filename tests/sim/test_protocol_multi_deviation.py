@@ -45,7 +45,7 @@ def test_deviations_have_the_stated_size_and_stay_in_range(subjects) -> None:
         for ps, u in sets[1:]:
             assert ps.group == "multi_deviation"
             assert np.all(u >= LO - 1e-9) and np.all(u <= HI + 1e-9)
-            assert all(spec.on_grid(float(v)) for spec, v in zip(SETTINGS, u, strict=True))
+            assert all(abs(spec.snap(float(v)) - float(v)) < 1e-9 for spec, v in zip(SETTINGS, u, strict=True))
             steps = np.round((u - ipg) / STEP, 6)
             assert np.allclose(steps, np.round(steps))  # whole grid steps
             moved = np.flatnonzero(steps != 0)

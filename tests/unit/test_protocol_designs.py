@@ -29,7 +29,7 @@ def test_size_grid_and_range() -> None:
         assert list(targets) == [k for k in SETTING_KEYS if k in targets]  # setting order
         for key, v in targets.items():
             spec = SETTINGS[SETTING_KEYS.index(key)]
-            assert spec.on_grid(v) and spec.lo - 1e-9 <= v <= spec.hi + 1e-9
+            assert abs(spec.snap(v) - v) < 1e-9 and spec.lo - 1e-9 <= v <= spec.hi + 1e-9
         st = _steps(targets, IPG)
         assert all(abs(s - round(s)) < 1e-6 and 1 <= abs(round(s)) <= 3 for s in st.values())
         counts.add(len(targets))

@@ -72,8 +72,10 @@ def feasible_step(
     locked: Iterable[str] = (),
     bounds: Bounds | None = None,
 ) -> float | None:
-    """The value one grid step from the current value of ``key`` in ``direction`` (±1), or None
-    when the setting is locked or the step would leave the device range / safety bounds."""
+    """The value one recommendation step (``SettingSpec.step``) from the current value of ``key``
+    in ``direction`` (±1), or None when the setting is locked or the step would leave the device
+    range / safety bounds. A current value between grid points (a body-weight support set to
+    0.1 kg) moves by the full step too."""
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     if key not in SETTING_KEYS:
@@ -82,11 +84,7 @@ def feasible_step(
         return None
     spec = SETTINGS[SETTING_KEYS.index(key)]
     current = float(as_array(settings)[SETTING_KEYS.index(key)])
-    k = np.floor((current - spec.lo) / spec.step + 1e-9) if direction > 0 else np.ceil(
-        (current - spec.lo) / spec.step - 1e-9
-    )
-    target = spec.lo + (k + direction) * spec.step
-    target = round(target, spec.decimals + 2)
+    target = round(current + direction * spec.step, spec.decimals + 2)
     lo, hi = effective_range(key, bounds)
     tol = 1e-9 * max(1.0, abs(target))
     if target < lo - tol or target > hi + tol:

@@ -1,4 +1,5 @@
-"""Pure designs of data-collection protocols (no I/O): the multi-setting deviation design.
+"""Pure designs of data-collection protocols (no I/O): a set's target value and the
+multi-setting deviation design.
 
 Shared by the simulator (:func:`gaitloop.sim.protocols.multi_deviation_protocol`) and the
 product's session planner (:func:`gaitloop.services.protocols.plan_multi_deviation`), so the
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaitloop.core.settings import SETTINGS
+from gaitloop.core.settings import SETTINGS, SettingSpec
 
 __all__ = [
     "MULTI_DEVIATION_SETTINGS",
@@ -17,7 +18,19 @@ __all__ = [
     "code_seed",
     "multi_deviation_design",
     "multi_deviation_rng",
+    "stepped_target",
 ]
+
+
+def stepped_target(spec: SettingSpec, base: float, delta: float) -> float:
+    """``base`` moved by ``delta`` (both in ``spec.unit``), the move rounded to whole
+    recommendation steps, unclipped.
+
+    A protocol's deviations are moves of whole steps (Table VIII's BWS ±15 / ±30 % of body weight
+    becomes the nearest multiple of 5 kg), relative to the IPG, so an IPG between grid points
+    (27.3 kg) keeps its offset and the simulator and the clinic walk the same sets.
+    """
+    return round(base + round(delta / spec.step) * spec.step, spec.decimals + 2)
 
 # Multi-setting deviations of the size seen in closed-loop trials: each set moves 2–4 randomly
 # chosen settings by 1–3 device grid steps each (BWS: 5-kg steps).
@@ -77,7 +90,7 @@ def multi_deviation_design(
                 fits = [sg for sg in (sign, -sign)
                         if lo[i] - 1e-9 <= ipg[i] + sg * mag * spec.step <= hi[i] + 1e-9]
                 if fits:
-                    targets[spec.key] = spec.snap(ipg[i] + fits[0] * mag * spec.step)
+                    targets[spec.key] = spec.quantise(ipg[i] + fits[0] * mag * spec.step)
                     break
         out.append(targets)
     return out

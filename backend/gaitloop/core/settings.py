@@ -26,6 +26,7 @@ __all__ = [
     "as_dict",
     "denormalise",
     "normalise",
+    "quantise",
     "setting",
     "snap",
     "validate",
@@ -48,9 +49,16 @@ class SettingSpec:
         key: machine name used in APIs, files and the database.
         label: human-readable name.
         unit: physical unit ("deg", "km/h", "-", "kg", "%", "cm").
-        step: the device grid (one recommendation changes a setting by one step).
+        step: the recommendation step in ``unit`` (one recommendation changes a setting by one
+            step; paper Table I's increment, 5 kg for the continuous body-weight support).
         lo, hi: the device range in ``unit`` (inclusive).
-        decimals: digits to which values on the grid are rounded for display and storage.
+        decimals: digits to which values are rounded for display and storage.
+        resolution: the smallest change the device takes, in ``unit``: Table I's increment, or
+            0.1 kg for the continuous body-weight support. Stored and entered values (current
+            settings, initial gaits, safety bounds, applied changes, imports) are checked
+            against it, recommendations move by ``step``.
+        input_step: one press of a stepper in the UI, in ``unit`` (the resolution, or 1 kg for
+            the body-weight support, which can also be typed).
     """
 
     key: str
@@ -60,6 +68,8 @@ class SettingSpec:
     lo: float
     hi: float
     decimals: int
+    resolution: float
+    input_step: float
 
     @property
     def span(self) -> float:
@@ -67,40 +77,52 @@ class SettingSpec:
         return self.hi - self.lo
 
     def snap(self, value: float) -> float:
-        """Nearest grid value (lo + k·step) inside [lo, hi]."""
-        if not np.isfinite(value):
-            raise SettingsError(f"{self.key}: value {value!r} is not a finite number", self.key)
-        k = round((value - self.lo) / self.step)
-        snapped = self.lo + k * self.step
-        snapped = min(max(snapped, self.lo), self.hi)
-        return round(snapped, self.decimals)
+        """Nearest recommendation-grid value (lo + k·step) inside [lo, hi]."""
+        return self._nearest(value, self.step)
 
-    def on_grid(self, value: float, tol: float = 1e-6) -> bool:
-        """True when ``value`` is a grid value inside the range."""
+    def quantise(self, value: float) -> float:
+        """Nearest value the device takes (lo + k·resolution) inside [lo, hi]."""
+        return self._nearest(value, self.resolution)
+
+    def at_resolution(self, value: float, tol: float = 1e-6) -> bool:
+        """True when ``value`` is inside the range and a multiple of the resolution from lo."""
         if not np.isfinite(value) or value < self.lo - tol or value > self.hi + tol:
             return False
-        k = (value - self.lo) / self.step
-        return abs(k - round(k)) * self.step <= tol * max(1.0, abs(value)) + 1e-9
+        k = (value - self.lo) / self.resolution
+        return abs(k - round(k)) * self.resolution <= tol * max(1.0, abs(value)) + 1e-9
+
+    def resolution_text(self) -> str:
+        """E.g. "the 3 deg increments from 23" or "0.1 kg resolution" (for error messages)."""
+        if self.resolution < self.step:
+            return f"{self.resolution:g} {self.unit} resolution"
+        return f"the {self.resolution:g} {self.unit} increments from {self.lo:g}"
+
+    def _nearest(self, value: float, grid: float) -> float:
+        if not np.isfinite(value):
+            raise SettingsError(f"{self.key}: value {value!r} is not a finite number", self.key)
+        k = round((value - self.lo) / grid)
+        snapped = min(max(self.lo + k * grid, self.lo), self.hi)
+        return round(snapped, self.decimals)
 
 
-# Paper Table I. The device's body-weight support is continuous; a 1-kg step rarely changes the
-# gait, so the recommendation grid is 5 kg. Override per deployment with ``with_bws_step``.
+# Paper Table I. The device's body-weight support is continuous (stored to 0.1 kg); a 1-kg change
+# rarely changes the gait, so a recommendation moves it by 5 kg.
 SETTINGS: tuple[SettingSpec, ...] = (
-    SettingSpec("hip_rom", "Hip ROM", "deg", 3.0, 23.0, 59.0, 0),
-    SettingSpec("hip_offset", "Hip offset", "deg", 1.0, -5.0, 10.0, 0),
-    SettingSpec("knee_rom", "Knee ROM", "deg", 3.0, 32.0, 77.0, 0),
-    SettingSpec("knee_offset", "Knee offset", "deg", 1.0, 0.0, 8.0, 0),
-    SettingSpec("speed", "Treadmill speed", "km/h", 0.1, 0.5, 3.0, 1),
-    SettingSpec("orthosis_speed", "Orthosis speed", "-", 0.01, 0.15, 0.80, 2),
-    SettingSpec("bws", "Body-weight support", "kg", 5.0, 0.0, 85.0, 1),
+    SettingSpec("hip_rom", "Hip ROM", "deg", 3.0, 23.0, 59.0, 0, 3.0, 3.0),
+    SettingSpec("hip_offset", "Hip offset", "deg", 1.0, -5.0, 10.0, 0, 1.0, 1.0),
+    SettingSpec("knee_rom", "Knee ROM", "deg", 3.0, 32.0, 77.0, 0, 3.0, 3.0),
+    SettingSpec("knee_offset", "Knee offset", "deg", 1.0, 0.0, 8.0, 0, 1.0, 1.0),
+    SettingSpec("speed", "Treadmill speed", "km/h", 0.1, 0.5, 3.0, 1, 0.1, 0.1),
+    SettingSpec("orthosis_speed", "Orthosis speed", "-", 0.01, 0.15, 0.80, 2, 0.01, 0.01),
+    SettingSpec("bws", "Body-weight support", "kg", 5.0, 0.0, 85.0, 1, 0.1, 1.0),
 )
 SETTING_KEYS: tuple[str, ...] = tuple(s.key for s in SETTINGS)
 N_SETTINGS = len(SETTINGS)
 
 # Fixed during physiological walk (paper §IV: guidance 100 %, pelvic 0 cm).
 FIXED_SETTINGS: tuple[SettingSpec, ...] = (
-    SettingSpec("guidance_force", "Guidance force", "%", 5.0, 0.0, 100.0, 0),
-    SettingSpec("pelvic", "Pelvic displacement", "cm", 1.0, 0.0, 4.0, 0),
+    SettingSpec("guidance_force", "Guidance force", "%", 5.0, 0.0, 100.0, 0, 5.0, 5.0),
+    SettingSpec("pelvic", "Pelvic displacement", "cm", 1.0, 0.0, 4.0, 0, 1.0, 1.0),
 )
 FIXED_DEFAULTS: dict[str, float] = {"guidance_force": 100.0, "pelvic": 0.0}
 
@@ -165,15 +187,20 @@ def denormalise(values_norm: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 def snap(key: str, value: float) -> float:
-    """Nearest grid value of setting ``key`` inside its device range."""
+    """Nearest recommendation-grid value of setting ``key`` inside its device range."""
     return setting(key).snap(value)
+
+
+def quantise(key: str, value: float) -> float:
+    """Nearest value of setting ``key`` that the device takes, inside its device range."""
+    return setting(key).quantise(value)
 
 
 def validate(
     values: Mapping[str, float],
     bounds: Mapping[str, tuple[float, float]] | None = None,
 ) -> dict[str, float]:
-    """Check a full settings mapping against device ranges, the grid and optional safety bounds.
+    """Check a full settings mapping against device ranges, resolutions and optional safety bounds.
 
     Args:
         values: physical values by key (seven adapted keys; fixed keys optional).
@@ -193,11 +220,9 @@ def validate(
             raise SettingsError(
                 f"{key}: {v:g} {spec.unit} is outside the device range {spec.lo:g}–{spec.hi:g}", key
             )
-        if not spec.on_grid(v):
+        if not spec.at_resolution(v):
             raise SettingsError(
-                f"{key}: {v:g} {spec.unit} is not on the {spec.step:g} {spec.unit} grid from {spec.lo:g}",
-                key,
-            )
+                f"{key}: {v:g} {spec.unit} is not a device value ({spec.resolution_text()})", key)
         if bounds and key in bounds:
             lo, hi = bounds[key]
             if v < lo - 1e-9 or v > hi + 1e-9:

@@ -9,9 +9,10 @@ and the clinic walk the same sets.
   IPG's BWS value. Body-weight support is prescribed clinically as % of body weight; and 15 % of
   a typical IPG BWS (20–40 kg) would be 3–6 kg, about one 5-kg grid step, which could not yield
   the wide range of gaits the protocol is meant to collect (paper §IV-B). A 70-kg subject gets
-  ±10/±20 kg (after snapping to the 5-kg grid).
-* Every target is snapped to the device grid. A target outside the device range or the subject's
-  safety bounds is **clipped** to the nearest allowed grid value, and the set is kept and
+  ±10/±20 kg (each deviation is a whole number of recommendation steps, 5 kg for BWS, from the
+  IPG: :func:`gaitloop.core.protocol_designs.stepped_target`).
+* A target outside the device range or the subject's safety bounds is **clipped** to the nearest
+  allowed device value (at the setting's resolution), and the set is kept and
   flagged (``adjusted`` lists each setting with requested → applied and the reason); a set whose
   deviation clipping removed entirely is additionally flagged ``no_change`` so the therapist can
   skip it knowingly.
@@ -34,7 +35,11 @@ from typing import Any
 import numpy as np
 
 from gaitloop.core.protocol import TABLE_VIII
-from gaitloop.core.protocol_designs import multi_deviation_design, multi_deviation_rng
+from gaitloop.core.protocol_designs import (
+    multi_deviation_design,
+    multi_deviation_rng,
+    stepped_target,
+)
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS, SettingSpec, setting
 
 __all__ = ["BWS_BASIS", "PROTOCOLS", "PlannedSet", "deviation_label", "plan_multi_deviation",
@@ -76,14 +81,15 @@ class PlannedSet:
         return out
 
 
-def _grid_within(spec: SettingSpec, value: float, lo: float, hi: float) -> float:
-    """The grid value nearest ``value`` that lies in [lo, hi] (assumed to contain one)."""
-    snapped = spec.snap(min(max(value, lo), hi))
-    if snapped < lo - 1e-9:
-        snapped = spec.snap(snapped + spec.step)
-    elif snapped > hi + 1e-9:
-        snapped = spec.snap(snapped - spec.step)
-    return snapped
+def _device_value_within(spec: SettingSpec, value: float, lo: float, hi: float) -> float:
+    """The device value (at ``spec.resolution``) nearest ``value`` in [lo, hi] (assumed to
+    contain one)."""
+    q = spec.quantise(min(max(value, lo), hi))
+    if q < lo - 1e-9:
+        q = spec.quantise(q + spec.resolution)
+    elif q > hi + 1e-9:
+        q = spec.quantise(q - spec.resolution)
+    return q
 
 
 def deviation_label(number: int, deviation: Mapping[str, float]) -> str:
@@ -123,7 +129,7 @@ def _plan_set(
     protocol: str = "table8",
     seed: int | None = None,
 ) -> PlannedSet:
-    """One set: IPG + deviation (BWS in % of body weight), snapped and clipped, flagged."""
+    """One set: IPG + deviation (BWS in % of body weight) in whole steps, clipped, flagged."""
     requested: dict[str, float] = {}
     settings = {k: float(ipg[k]) for k in SETTING_KEYS}
     adjusted: list[dict[str, Any]] = []
@@ -139,7 +145,8 @@ def _plan_set(
             if want < b_lo - 1e-9 or want > b_hi + 1e-9:
                 reason = "safety bounds"
             lo, hi = max(lo, b_lo), min(hi, b_hi)
-        applied = _grid_within(spec, want, lo, hi)
+        applied = _device_value_within(
+            spec, stepped_target(spec, float(ipg[key]), want - float(ipg[key])), lo, hi)
         settings[key] = applied
         if want < lo - 1e-9 or want > hi + 1e-9:
             adjusted.append({"key": key, "requested": want, "applied": applied,

@@ -48,10 +48,10 @@ def check_fixed(values: Mapping[str, Any] | None) -> dict[str, float]:
                                f"fixed_settings.{key}")
         spec = setting(key)
         v = float(value)
-        if not spec.on_grid(v):
+        if not spec.at_resolution(v):
             raise SessionError(
-                f"{key}: {v:g} {spec.unit} is not on the {spec.step:g} {spec.unit} grid within "
-                f"{spec.lo:g}–{spec.hi:g}", f"fixed_settings.{key}")
+                f"{key}: {v:g} {spec.unit} is not a device value ({spec.resolution_text()}, "
+                f"range {spec.lo:g}–{spec.hi:g})", f"fixed_settings.{key}")
         out[key] = v
     return out
 

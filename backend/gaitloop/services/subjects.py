@@ -8,6 +8,7 @@ look like a direct identifier are refused: a run of five or more letters (a name
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from datetime import date
@@ -101,6 +102,8 @@ def check_bounds(bounds: Mapping[str, Any]) -> dict[str, list[float]]:
         except (TypeError, ValueError):
             raise SubjectError(f"{key}: bounds must be [lo, hi] numbers", field) from None
         spec = setting(key)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise SubjectError(f"{key}: bounds must be finite numbers", field)
         if lo > hi:
             raise SubjectError(f"{key}: lower bound {lo:g} is above upper bound {hi:g}", field)
         if lo < spec.lo - 1e-9 or hi > spec.hi + 1e-9:

@@ -154,7 +154,7 @@ class VirtualLokomat:
     @staticmethod
     def _snap(settings) -> np.ndarray:
         arr = as_array(settings)
-        return np.array([s.snap(float(v)) for s, v in zip(SETTINGS, arr, strict=True)])
+        return np.array([s.quantise(float(v)) for s, v in zip(SETTINGS, arr, strict=True)])
 
     @property
     def settings(self) -> np.ndarray:

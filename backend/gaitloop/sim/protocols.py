@@ -4,8 +4,8 @@ test scenarios (Table VI) turned into physical settings, plus the optional data-
 The tables themselves are :mod:`gaitloop.core.protocol` (``TABLE_VIII``, ``SCENARIOS``,
 ``HEURISTIC_RULES``); here they meet a virtual subject's IPG. Each set is walked with the
 transient then the rated window of :mod:`gaitloop.core.protocol` (15 s + 60 s, paper Appendix).
-BWS deviations are in % of body weight. Values are snapped to the device grid and clipped to
-Table I.
+BWS deviations are in % of body weight. A deviation is a whole number of recommendation steps;
+values are at the device resolution and clipped to Table I.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from gaitloop.core.protocol_designs import (
     code_seed,
     multi_deviation_design,
     multi_deviation_rng,
+    stepped_target,
 )
 from gaitloop.core.settings import SETTING_HI, SETTING_KEYS, SETTING_LO, SETTINGS
 
@@ -45,12 +46,14 @@ __all__ = [
 
 
 def apply_deviation(base: np.ndarray, deviation: dict[str, float], mass_kg: float) -> np.ndarray:
-    """base (7,) physical + deviation (BWS in % of body weight), snapped to grid and range."""
+    """base (7,) physical + deviation (BWS in % of body weight) as whole recommendation steps
+    (:func:`~gaitloop.core.protocol_designs.stepped_target`), at the device resolution and
+    inside the range."""
     out = np.array(base, dtype=float)
     for key, d in deviation.items():
         i = IDX[key]
-        out[i] += d * mass_kg / 100.0 if key == "bws" else d
-    return np.array([spec.snap(float(v)) for spec, v in zip(SETTINGS, out, strict=True)])
+        out[i] = stepped_target(SETTINGS[i], out[i], d * mass_kg / 100.0 if key == "bws" else d)
+    return np.array([spec.quantise(float(v)) for spec, v in zip(SETTINGS, out, strict=True)])
 
 
 def data_collection_protocol(subject: Subject) -> list[tuple[ProtocolSet, np.ndarray]]:

@@ -173,7 +173,7 @@ class VirtualTherapist:
             return "disagree"
         i = [sp.key for sp in SETTINGS].index(setting_key)
         moved = np.array(settings, dtype=float)
-        moved[i] = SETTINGS[i].snap(moved[i] + SETTINGS[i].step * direction)
+        moved[i] = SETTINGS[i].quantise(moved[i] + SETTINGS[i].step * direction)
         now = float(np.sum(observe(subject, settings).phase_deviation()))
         after = float(np.sum(observe(subject, moved).phase_deviation()))
         change = after - now + self.rng.normal(0.0, 0.4)

@@ -1,6 +1,7 @@
-// Steppers for the seven adapted settings: one device step per press, inside the device range
-// (or the subject's narrower safety bounds). Used for initial settings, the IPG and "apply a
-// different change".
+// Steppers for the seven adapted settings: one press moves a setting by its `input_step` (Table I's
+// increment; 1 kg for the continuous body-weight support, which can also be typed to its 0.1-kg
+// resolution), inside the device range (or the subject's narrower safety bounds). Used for
+// initial settings, the IPG and "apply a different change".
 
 import { h } from "../dom.js";
 import { fmtValue, fmtRange } from "../meta.js";
@@ -24,18 +25,23 @@ export function settingsEditor(meta, base = {}, { bounds = {}, idPrefix = "set",
   };
   const snap = (spec, v) => {
     const [lo, hi] = limits(spec);
-    const k = Math.round((v - spec.lo) / spec.step);
-    const s = Number((spec.lo + k * spec.step).toFixed(spec.decimals + 2));
+    const k = Math.round((v - spec.lo) / spec.resolution);
+    const s = Number((spec.lo + k * spec.resolution).toFixed(spec.decimals + 2));
     return Math.min(hi, Math.max(lo, s));
   };
+  const typed = (spec) => spec.resolution < spec.step;
   const el = h("div.settings-editor");
   for (const spec of meta.settings) {
-    const out = h("output", { id: `${idPrefix}-${spec.key}`, "aria-live": "off" });
-    const minus = h("button", { type: "button", "aria-label": `Decrease ${spec.label} by ${fmtValue(spec, spec.step)}`, onclick: () => bump(spec, -1) }, "−");
-    const plus = h("button", { type: "button", "aria-label": `Increase ${spec.label} by ${fmtValue(spec, spec.step)}`, onclick: () => bump(spec, 1) }, "+");
     const [lo, hi] = limits(spec);
+    const out = typed(spec)
+      ? h("input", { id: `${idPrefix}-${spec.key}`, type: "number", inputmode: "decimal", step: String(spec.resolution), min: String(lo), max: String(hi), "aria-label": `${spec.label} (${spec.unit})`, onchange: (ev) => enter(spec, ev.target) })
+      : h("output", { id: `${idPrefix}-${spec.key}`, "aria-live": "off" });
+    const by = fmtValue(spec, spec.input_step);
+    const minus = h("button", { type: "button", "aria-label": `Decrease ${spec.label} by ${by}`, onclick: () => bump(spec, -1) }, "−");
+    const plus = h("button", { type: "button", "aria-label": `Increase ${spec.label} by ${by}`, onclick: () => bump(spec, 1) }, "+");
+    const note = typed(spec) ? `${fmtRange({ ...spec, lo, hi })} · type it or step ${by}` : `${fmtRange({ ...spec, lo, hi })} · step ${by}`;
     const row = h("div.stepper", { role: "group", "aria-label": spec.label, dataset: { key: spec.key } },
-      h("span", h("strong", spec.label), h("br"), h("span.small.muted", `${fmtRange({ ...spec, lo, hi })} · step ${fmtValue(spec, spec.step)}`)),
+      h("span", h("strong", spec.label), h("br"), h("span.small.muted", note)),
       minus, out, plus);
     rows[spec.key] = { row, out, minus, plus };
     el.append(row);
@@ -44,14 +50,22 @@ export function settingsEditor(meta, base = {}, { bounds = {}, idPrefix = "set",
     for (const spec of meta.settings) {
       const r = rows[spec.key];
       const [lo, hi] = limits(spec);
-      r.out.textContent = fmtValue(spec, now[spec.key]);
+      if (typed(spec)) r.out.value = String(now[spec.key]);
+      else r.out.textContent = fmtValue(spec, now[spec.key]);
       r.minus.disabled = now[spec.key] <= lo + 1e-9;
       r.plus.disabled = now[spec.key] >= hi - 1e-9;
       r.row.classList.toggle("changed", Math.abs(now[spec.key] - start[spec.key]) > 1e-9);
     }
   }
   function bump(spec, dir) {
-    now[spec.key] = snap(spec, now[spec.key] + dir * spec.step);
+    now[spec.key] = snap(spec, now[spec.key] + dir * spec.input_step);
+    paint();
+    onChange(api.changed());
+  }
+  // A typed value goes to the nearest device value inside the limits; the field shows where it went.
+  function enter(spec, input) {
+    const v = Number(String(input.value).replace(",", "."));
+    if (input.value !== "" && Number.isFinite(v)) now[spec.key] = snap(spec, v);
     paint();
     onChange(api.changed());
   }

@@ -33,7 +33,8 @@ router = APIRouter(route_class=TransactionRoute, tags=["meta"])
 
 def _spec(s: SettingSpec, symbol: str | None) -> dict[str, Any]:
     return {"key": s.key, "label": s.label, "unit": s.unit, "step": s.step, "lo": s.lo,
-            "hi": s.hi, "decimals": s.decimals, "symbol": symbol}
+            "hi": s.hi, "decimals": s.decimals, "resolution": s.resolution,
+            "input_step": s.input_step, "symbol": symbol}
 
 
 def _strategy(name: str) -> dict[str, Any]:
