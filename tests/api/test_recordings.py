@@ -273,6 +273,7 @@ def test_transient_zero_vs_fifteen_changes_and_records_the_features(therapist, c
     steady_id = condition()
     steady = _upload(therapist, steady_id, EXAMPLE.read_bytes(), transient_s=0).json()["features"]
     assert default["skip_s"] == 15.0 and steady["skip_s"] == 0.0
+    assert therapist.get(f"{API}/conditions/{steady_id}/recording").json()["transient_s"] == 0.0
     assert steady["n_cycles"]["right"] > default["n_cycles"]["right"]
     assert steady["mean"] != default["mean"]
     with db_session_factory() as db:

@@ -20,7 +20,7 @@ from gaitloop.core.features import FEATURE_NAMES, FeatureSet
 from gaitloop.core.phases import PHASES
 from gaitloop.core.signals import SIDES
 
-__all__ = ["features_to_json", "leg_matrix", "mean_matrix"]
+__all__ = ["features_to_json", "leg_matrix", "mean_matrix", "skip_s_of"]
 
 
 def _matrix_to_dict(m: np.ndarray) -> dict[str, dict[str, float]]:
@@ -38,6 +38,8 @@ def _dict_to_matrix(d: dict[str, dict[str, float]]) -> np.ndarray:
 
 
 def features_to_json(fs: FeatureSet, skip_s: float) -> dict[str, Any]:
+    """The stored layout of ``fs``; ``skip_s`` is the transient (s) left out before the features
+    were taken (an upload's ``transient_s``), kept so that readers know what the values cover."""
     return {
         "names": list(FEATURE_NAMES),
         "phases": [p.value for p in PHASES],
@@ -55,3 +57,9 @@ def mean_matrix(stored: dict[str, Any]) -> np.ndarray:
 
 def leg_matrix(stored: dict[str, Any], side: str) -> np.ndarray:
     return _dict_to_matrix(stored["per_leg"][side])
+
+
+def skip_s_of(stored: dict[str, Any]) -> float | None:
+    """The transient (s) the stored features were taken after; None for layouts without it."""
+    value = stored.get("skip_s")
+    return None if value is None else float(value)

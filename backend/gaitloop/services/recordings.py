@@ -24,7 +24,7 @@ from gaitloop.core.protocol import TRANSIENT_S
 from gaitloop.core.signals import CHANNEL_UNITS, RecordingError
 from gaitloop.db.models import Condition, Recording
 from gaitloop.services.audit import Actor, record
-from gaitloop.services.feature_store import features_to_json
+from gaitloop.services.feature_store import features_to_json, skip_s_of
 from gaitloop.services.recording_formats import (
     UploadError,
     located_error,
@@ -125,4 +125,5 @@ def metadata(row: Recording) -> dict[str, Any]:
     return {"id": row.id, "condition_id": row.condition_id, "source": row.source,
             "sample_rate": row.sample_rate, "n_samples": row.n_samples,
             "duration_s": row.n_samples / row.sample_rate, "channels": row.channels,
-            "sha256": row.sha256, "created_at": row.created_at, "features": row.features}
+            "sha256": row.sha256, "created_at": row.created_at, "features": row.features,
+            "transient_s": skip_s_of(row.features) if row.features else None}

@@ -52,7 +52,7 @@ export function recordingUpload(meta, { conditionId, onStored = () => {} }) {
         const err = data?.error || {};
         throw new ApiError(res.status, err.code || `http_${res.status}`, err.message || `The server answered ${res.status}`, err.field || null);
       }
-      note.textContent = `✓ Stored ${f.name}: ${data.duration_s.toFixed(1)} s at ${data.sample_rate} Hz, features after ${data.features?.skip_s ?? seconds} s transient.`;
+      note.textContent = `✓ Stored ${f.name}: ${data.duration_s.toFixed(1)} s at ${data.sample_rate} Hz, features after ${data.transient_s ?? seconds} s transient.`;
       onStored(data);
     } catch (err) {
       note.textContent = "";

@@ -23,6 +23,8 @@ class RecordingOut(BaseModel):
     created_at: UTCTime
     features: dict[str, Any] | None = Field(
         description="Table II features: mean of legs and per leg, per phase (feature_store)")
+    transient_s: float | None = Field(
+        None, description="s at the start left out of the features (features.skip_s)")
 
 
 class ChannelMapIn(BaseModel):
