@@ -95,7 +95,7 @@ def test_study_commands_on_an_unmigrated_database_say_what_to_do(tmp_path: Path)
     empty.touch()
     pkg = tmp_path / "pkg.zip"
     pkg.write_bytes(b"not looked at")
-    out = _run(["import", str(pkg), "--database", f"sqlite:///{empty}"], env)
+    out = _run(["import", "package", str(pkg), "--database", f"sqlite:///{empty}"], env)
     assert out.returncode == 2 and "has no schema" in out.stderr and "db upgrade" in out.stderr
     assert "Traceback" not in out.stderr
 

@@ -11,7 +11,7 @@ from gaitloop.db import Base, make_engine, migrate
 EXPECTED_TABLES = {
     "users", "auth_sessions", "service_tokens", "subjects", "sessions", "conditions",
     "recordings", "ratings", "models", "jobs", "trials", "trial_steps", "events", "audit",
-    "login_attempts", "study_exports", "study_export_chunks", "channel_maps",
+    "login_attempts", "study_exports", "study_export_chunks", "channel_maps", "study_imports",
 }
 
 

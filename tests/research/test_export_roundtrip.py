@@ -76,7 +76,7 @@ def test_export_validates_and_round_trips_through_an_empty_database(source: dict
     assert lines[0].startswith("time;") and lines[1].startswith("s;") and "rad" in lines[1]
     # import into an empty database, export again: identical tables and signal files
     target = _db(tmp / "target.db")
-    counts = json.loads(_cli("import", str(first), "--json", "--database", target))
+    counts = json.loads(_cli("import", "package", str(first), "--json", "--database", target))
     assert counts["signals"] == len(sig)
     second = tmp / "second.zip"
     _cli("export", "--out", str(second), "--signals", "--database", target)
@@ -85,7 +85,7 @@ def test_export_validates_and_round_trips_through_an_empty_database(source: dict
     for name in a:
         assert a[name] == b[name], name
     # a second import is refused: the database is no longer empty
-    res = runner.invoke(app, ["import", str(first), "--database", target])
+    res = runner.invoke(app, ["import", "package", str(first), "--database", target])
     assert res.exit_code == 1 and "not empty" in res.output
 
 

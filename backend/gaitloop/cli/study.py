@@ -273,10 +273,71 @@ def export_cmd(out: Path = typer.Option(..., "--out", help="zip (data package) o
     typer.echo(json.dumps(summary) if as_json else f"wrote {out}")
 
 
+import_app = typer.Typer(name="import", help="Bring a study into the database: a manifest of "
+                         "conditions and recordings, or a gaitloop data package.",
+                         no_args_is_help=True)
+
+
+@import_app.command("study")
+def import_study_cmd(
+    manifest: Path = typer.Option(..., "--manifest", exists=True, dir_okay=False,
+                                  help="manifest.csv (files relative to it) or a zip holding "
+                                       "manifest.csv and the recordings"),
+    rater: list[str] | None = typer.Option(None, "--rater", metavar="NAME=USERNAME",
+                                           help="rate as an existing account (repeatable); "
+                                                "other raters become pseudonymous rater codes"),
+    database: str | None = _DB, as_json: bool = _JSON,
+) -> None:
+    """Import a study collected elsewhere from a manifest, all or nothing; re-importing the same
+    manifest and files changes nothing."""
+    from tqdm import tqdm
+
+    from gaitloop.services.audit import NamedActor
+    from gaitloop.services.study_import import StudyImportError, import_study, source_from_path
+
+    raters: dict[str, str] = {}
+    for item in rater or []:
+        name, sep, username = item.partition("=")
+        if not sep or not name or not username:
+            raise typer.BadParameter(f"{item!r}: write NAME=USERNAME", param_hint="--rater")
+        raters[name] = username
+    with _factory(database) as f, tqdm(total=100, disable=as_json, unit="%",
+                                       bar_format="{l_bar}{bar}| {n:.0f}/100 % {desc}") as bar:
+        def progress(fraction: float, message: str) -> None:
+            bar.n = round(100 * fraction)
+            bar.set_description_str(message, refresh=True)
+
+        try:
+            source = source_from_path(manifest)
+            with f.begin() as db:
+                summary = import_study(db, NamedActor("cli"), source, raters=raters,
+                                       progress=progress)
+        except StudyImportError as exc:
+            bar.close()
+            if as_json:
+                typer.echo(json.dumps({"imported": False, "source": exc.source,
+                                       "problems": [p.to_json() for p in exc.problems]}))
+            else:
+                typer.echo(f"nothing imported: {len(exc.problems)} problem(s)", err=True)
+                for p in exc.problems:
+                    typer.echo("  " + p.text(exc.source), err=True)
+            raise typer.Exit(1) from None
+    out = summary.to_json()
+    if as_json:
+        typer.echo(json.dumps({"imported": not summary.unchanged, **out}))
+    elif summary.unchanged:
+        typer.echo(f"already imported (import {summary.previous_import}); nothing changed")
+    else:
+        typer.echo(f"imported {summary.subjects_created} new and {summary.subjects_reused} known "
+                   f"subjects, {summary.sessions} sessions, {summary.conditions} conditions with "
+                   f"recordings, {summary.ratings} ratings in {summary.seconds:g} s")
+
+
+@import_app.command("package")
 def import_cmd(file: Path = typer.Argument(..., exists=True, dir_okay=False,
                                            help="a data package zip from gaitloop export"),
                database: str | None = _DB, as_json: bool = _JSON) -> None:
-    """Import an exported study into an empty database."""
+    """Import an exported gaitloop data package into an empty database."""
     from gaitloop.services.imports import ImportError_, import_package
 
     with _factory(database) as f:
@@ -293,4 +354,4 @@ def import_cmd(file: Path = typer.Argument(..., exists=True, dir_okay=False,
 def register(app: typer.Typer) -> None:
     app.add_typer(study_app, name="study")
     app.command("export")(export_cmd)
-    app.command("import")(import_cmd)
+    app.add_typer(import_app, name="import")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from datetime import date, datetime
 from enum import Enum
 from typing import Any, Protocol
@@ -17,7 +18,7 @@ from sqlalchemy.orm import Session
 
 from gaitloop.db.models import AuditEntry
 
-__all__ = ["SYSTEM", "Actor", "Change", "jsonable", "record", "record_many"]
+__all__ = ["SYSTEM", "Actor", "Change", "NamedActor", "jsonable", "record", "record_many"]
 
 
 class Actor(Protocol):
@@ -34,6 +35,15 @@ class Actor(Protocol):
 
 
 SYSTEM = "system"
+
+
+@dataclass(frozen=True)
+class NamedActor:
+    """An :class:`Actor` that is no signed-in account, e.g. the command line (``"cli"``)."""
+
+    username: str
+    user_id: int | None = None
+    kind: str = "user"
 
 #: One state change for :func:`record_many`: (action, entity, entity_id, before, after).
 Change = tuple[str, str, "int | str | None", Any, Any]

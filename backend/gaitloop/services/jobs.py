@@ -44,6 +44,7 @@ JOB_KINDS: dict[str, str] = {
     "train_model": "gaitloop.services.training:run_training_job",
     "evaluate": "gaitloop.services.evaluation_jobs:run_evaluation_job",
     "study_export": "gaitloop.services.export_jobs:run_export_job",
+    "study_import": "gaitloop.services.study_import_jobs:run_import_job",
 }
 
 

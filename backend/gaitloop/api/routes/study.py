@@ -13,6 +13,7 @@ from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db, write_session
 from gaitloop.api.errors import APIError
 from gaitloop.api.routes.exports import router as exports_router
+from gaitloop.api.routes.study_imports import router as imports_router
 from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.learning import JobOut
 from gaitloop.api.schemas.study import EvaluateIn, ReplayIn
@@ -158,3 +159,4 @@ def report(flt: study_service.StudyFilter = Depends(study_filter),
 
 # POST/GET /study/exports…: the export as a job (api/routes/exports.py)
 router.include_router(exports_router)
+router.include_router(imports_router)

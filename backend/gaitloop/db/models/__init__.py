@@ -6,6 +6,7 @@ Importing this package registers every table on ``Base.metadata``.
 from gaitloop.db.models.accounts import AuthSession, ServiceToken, User
 from gaitloop.db.models.audit import AuditEntry
 from gaitloop.db.models.exports import StudyExport, StudyExportChunk
+from gaitloop.db.models.imports import StudyImport
 from gaitloop.db.models.learning import Job, ModelVersion
 from gaitloop.db.models.security import LoginAttempt
 from gaitloop.db.models.study import (
@@ -35,6 +36,7 @@ __all__ = [
     "ServiceToken",
     "StudyExport",
     "StudyExportChunk",
+    "StudyImport",
     "StudySession",
     "Subject",
     "Trial",
