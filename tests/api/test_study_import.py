@@ -20,7 +20,8 @@ from gaitloop.db.models import (
     User,
 )
 from gaitloop.services.audit import NamedActor
-from gaitloop.services.study_import import StudyImportError, import_study, source_from_path
+from gaitloop.services.study_import import StudyImportError, import_study
+from gaitloop.services.study_sources import source_from_path
 from tests.api.conftest import API
 from tests.api.study_manifest_helpers import (
     SETTINGS,
@@ -219,3 +220,49 @@ def _state(client, import_id: int) -> dict:  # type: ignore[no-untyped-def]
     res = client.get(f"{API}/study/imports/{import_id}")
     assert res.status_code == 200, res.text
     return res.json()
+
+
+def test_a_gaitloop_data_package_is_a_valid_manifest(tmp_path: Path) -> None:
+    """Import a manifest, export the study with signals, import that package with
+    ``import study`` into an empty database: the same conditions, features and ratings."""
+    from gaitloop.cli import app
+    from gaitloop.db import migrate
+    from gaitloop.db.engine import make_engine, make_session_factory
+
+    runner_ = CliRunner()
+
+    def cli(*args: str) -> dict:
+        res = runner_.invoke(app, [*args, "--json"])
+        assert res.exit_code == 0, res.output
+        return json.loads(res.output.strip().splitlines()[-1])
+
+    def collected(url: str) -> tuple[list[tuple], list[tuple]]:
+        engine = make_engine(url)
+        with make_session_factory(engine)() as db:
+            rows = db.execute(
+                select(Condition.index, Condition.settings, Recording.features, Recording.sha256)
+                .join(Recording, Recording.condition_id == Condition.id)
+                .order_by(Recording.sha256)).all()
+            marks = sorted(db.execute(select(Rating.phase, Rating.value)).all())
+        engine.dispose()
+        return [tuple(r) for r in rows], [tuple(m) for m in marks]
+
+    urls = []
+    for name in ("source", "target"):
+        urls.append(f"sqlite:///{tmp_path / f'{name}.db'}")
+        migrate.upgrade(urls[-1])
+    source_url, target_url = urls
+    cli("import", "study", "--manifest", str(two_subject_study(tmp_path / "study")),
+        "--database", source_url)
+    pkg = tmp_path / "package.zip"
+    cli("export", "--out", str(pkg), "--signals", "--database", source_url)
+    out = cli("import", "study", "--manifest", str(pkg), "--database", target_url)
+    assert out["imported"] and out["conditions"] == 5 and out["ratings"] == 36
+    (src_rows, src_marks), (got_rows, got_marks) = collected(source_url), collected(target_url)
+    assert got_marks == src_marks and len(got_rows) == len(src_rows) == 5
+    for a, b in zip(src_rows, got_rows, strict=True):
+        assert a[3] == b[3] and a[1] == b[1] and a[0] == b[0]  # same signals and settings
+        assert b[2]["skip_s"] == a[2]["skip_s"]
+        for phase, feats in a[2]["mean"].items():
+            assert b[2]["mean"][phase] == pytest.approx(feats, rel=1e-6)
+    assert cli("import", "study", "--manifest", str(pkg), "--database", target_url)["unchanged"]

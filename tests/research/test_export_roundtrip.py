@@ -130,3 +130,4 @@ def test_cli_numbers_equal_the_service_and_json_export(source: dict) -> None:
     ev = json.loads(_cli("study", "evaluate", "--splits", "2", "--levels", "2", "--json",
                          "--database", source["url"]))
     assert ev["splits"] == 2 and "overall" in ev["table4"]
+

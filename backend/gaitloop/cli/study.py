@@ -293,7 +293,8 @@ def import_study_cmd(
     from tqdm import tqdm
 
     from gaitloop.services.audit import NamedActor
-    from gaitloop.services.study_import import StudyImportError, import_study, source_from_path
+    from gaitloop.services.study_import import StudyImportError, import_study
+    from gaitloop.services.study_sources import source_from_path
 
     raters: dict[str, str] = {}
     for item in rater or []:

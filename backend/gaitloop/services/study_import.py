@@ -20,13 +20,11 @@ rater account of that name (reused by later imports), which nobody can sign in a
 from __future__ import annotations
 
 import hashlib
-import io
 import secrets
 import time
-import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import PurePosixPath
 from typing import Any
 
 from sqlalchemy import select
@@ -41,80 +39,21 @@ from gaitloop.services.channel_maps import channel_map_by_name
 from gaitloop.services.errors import ServiceError
 from gaitloop.services.recordings import store_upload
 from gaitloop.services.sessions import add_condition, create_session
-from gaitloop.services.study_manifest import ManifestRow, Problem, SubjectFacts, read_manifest
+from gaitloop.services.study_manifest import (
+    ManifestRow,
+    Problem,
+    StudyImportError,
+    SubjectFacts,
+    read_manifest,
+)
+from gaitloop.services.study_sources import StudySource
 from gaitloop.services.subjects import check_code, create_subject
 
-__all__ = ["ImportSummary", "StudyImportError", "StudySource", "import_study", "source_from_path",
-           "source_from_zip"]
+__all__ = ["ImportSummary", "StudyImportError", "import_study"]
 
 Progress = Callable[[float, str], None]
 _IMPORTED_RATER = "Imported rater"
 _RATER_ROLES = ("therapist", "clinician")
-
-
-class StudyImportError(ServiceError):
-    """The import is refused; ``problems`` lists every reason with its row and column."""
-
-    def __init__(self, source: str, problems: list[Problem]) -> None:
-        head = problems[0].text(source)
-        more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
-        super().__init__(head + more, "manifest")
-        self.source = source
-        self.problems = problems
-
-
-@dataclass(frozen=True)
-class StudySource:
-    """A manifest and the files it names.
-
-    Attributes:
-        name: how messages name the manifest (its file name).
-        manifest: the manifest's bytes (UTF-8 CSV).
-        read: a path relative to the manifest → the file's bytes, or None when there is none.
-    """
-
-    name: str
-    manifest: bytes
-    read: Callable[[str], bytes | None]
-
-
-def source_from_path(path: Path) -> StudySource:
-    """A manifest file on disk (files relative to its folder) or a zip (see
-    :func:`source_from_zip`)."""
-    if path.suffix.lower() == ".zip":
-        return source_from_zip(path.read_bytes(), path.name)
-    root = path.resolve().parent
-
-    def read(rel: str) -> bytes | None:
-        target = (root / rel).resolve()
-        if root not in target.parents or not target.is_file():
-            return None
-        return target.read_bytes()
-
-    return StudySource(path.name, path.read_bytes(), read)
-
-
-def source_from_zip(data: bytes, name: str) -> StudySource:
-    """A zip holding ``manifest.csv`` (at its top or in one top folder) and the files it names,
-    relative to it."""
-    try:
-        zf = zipfile.ZipFile(io.BytesIO(data))
-    except zipfile.BadZipFile:
-        raise StudyImportError(name, [Problem("not a zip file")]) from None
-    manifests = [n for n in zf.namelist() if PurePosixPath(n).name == "manifest.csv"
-                 and len(PurePosixPath(n).parts) <= 2]
-    if len(manifests) != 1:
-        raise StudyImportError(name, [Problem(
-            "the zip must hold one manifest.csv (at its top or in one top folder); found "
-            f"{len(manifests)}")])
-    base = PurePosixPath(manifests[0]).parent
-    names = set(zf.namelist())
-
-    def read(rel: str) -> bytes | None:
-        member = str(base / rel) if str(base) != "." else rel
-        return zf.read(member) if member in names else None
-
-    return StudySource(f"{name}:{manifests[0]}", zf.read(manifests[0]), read)
 
 
 @dataclass
@@ -131,6 +70,7 @@ class ImportSummary:
     recordings: int = 0
     ratings: int = 0
     raters: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
@@ -178,7 +118,7 @@ def import_study(
         _finish_record(db, actor, source, record_as, "unchanged", None, summary)
         report(1.0, "already imported")
         return summary
-    summary = ImportSummary(digest)
+    summary = ImportSummary(digest, notes=list(source.notes))
     summary.raters = {name: username for name, (_, username) in rater_ids.items()}
     _write(db, actor, source, rows, subjects, files, rater_ids, summary, problems, report)
     if problems:

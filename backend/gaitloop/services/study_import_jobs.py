@@ -18,7 +18,8 @@ from gaitloop.db.base import utcnow
 from gaitloop.db.models import Job, StudyImport, User
 from gaitloop.services import jobs
 from gaitloop.services.audit import NamedActor
-from gaitloop.services.study_import import StudyImportError, import_study, source_from_zip
+from gaitloop.services.study_import import StudyImportError, import_study
+from gaitloop.services.study_sources import source_from_zip
 
 __all__ = ["KIND", "create_import", "import_state", "list_imports", "run_import_job"]
 

@@ -25,8 +25,10 @@ import math
 from dataclasses import dataclass, field
 
 from gaitloop.core.settings import FIXED_SETTINGS, SETTING_KEYS
+from gaitloop.services.errors import ServiceError
 
-__all__ = ["PHASE_CODES", "ManifestRow", "Problem", "SubjectFacts", "read_manifest"]
+__all__ = ["PHASE_CODES", "ManifestRow", "Problem", "StudyImportError", "SubjectFacts",
+           "read_manifest"]
 
 PHASE_CODES = ("HS", "MS", "TO", "MSW")
 _FIXED_KEYS = tuple(s.key for s in FIXED_SETTINGS)
@@ -58,6 +60,17 @@ class Problem:
 
     def to_json(self) -> dict[str, object]:
         return {"row": self.row, "column": self.column, "message": self.message}
+
+
+class StudyImportError(ServiceError):
+    """The import is refused; ``problems`` lists every reason with its row and column."""
+
+    def __init__(self, source: str, problems: list[Problem]) -> None:
+        head = problems[0].text(source)
+        more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
+        super().__init__(head + more, "manifest")
+        self.source = source
+        self.problems = problems
 
 
 @dataclass
