@@ -5,6 +5,14 @@ Cells by Table Schema type: empty = missing; ``object``/``array`` as compact JSO
 float; ``integer`` in decimal. Columns and types come from
 :data:`~gaitloop.services.export_schema.TABLES`, so :func:`read_csv_table` inverts
 :func:`csv_text` exactly.
+
+Text cells (``string`` and ``datetime``) that a spreadsheet would run as a formula — starting
+with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return (OWASP, "CSV Injection") — are
+written with a leading apostrophe: ``=1+1`` as ``'=1+1``. Text that is a plain number
+(``-5``, ``+1.5e3``) is not a formula and is left alone, and so are number, integer, boolean and
+JSON columns. To keep the mapping invertible, text that already starts with apostrophes before
+such a character gets one more (``'=x`` → ``''=x``); the reader removes exactly one apostrophe
+from any text cell of the form ``'…'<trigger>…``, so an export imports back unchanged.
 """
 
 from __future__ import annotations
@@ -12,12 +20,30 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 from collections.abc import Iterable
 from typing import Any
 
 from gaitloop.services.export_schema import TABLES
 
-__all__ = ["csv_text", "read_csv_table"]
+__all__ = ["csv_text", "neutralise", "read_csv_table", "restore"]
+
+#: text a spreadsheet would evaluate: optional apostrophes (ours, or the text's), then a trigger
+_FORMULA = re.compile(r"'*[=+\-@\t\r]")
+_ESCAPED = re.compile(r"'+[=+\-@\t\r]")
+_PLAIN_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+def neutralise(text: str) -> str:
+    """``text`` safe to open in a spreadsheet: an apostrophe before a formula-like start."""
+    if _FORMULA.match(text) and not _PLAIN_NUMBER.fullmatch(text):
+        return "'" + text
+    return text
+
+
+def restore(cell: str) -> str:
+    """The text :func:`neutralise` was given (its inverse on every text it can return)."""
+    return cell[1:] if _ESCAPED.match(cell) else cell
 
 
 def _cell(v: Any, ftype: str) -> str:
@@ -31,7 +57,7 @@ def _cell(v: Any, ftype: str) -> str:
         return repr(float(v))
     if ftype == "integer":
         return str(int(v))
-    return str(v)
+    return neutralise(str(v))
 
 
 def csv_text(table: str, rows: Iterable[dict[str, Any]]) -> str:
@@ -56,7 +82,7 @@ def _parse(v: str, ftype: str) -> Any:
         return float(v)
     if ftype == "integer":
         return int(v)
-    return v
+    return restore(v)
 
 
 def read_csv_table(table: str, text: str) -> list[dict[str, Any]]:
