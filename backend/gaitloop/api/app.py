@@ -9,6 +9,7 @@ from pathlib import Path
 import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
+from starlette.types import ASGIApp
 
 from gaitloop import __version__
 from gaitloop.api.errors import install_error_handlers
@@ -29,6 +30,7 @@ from gaitloop.api.routes import (
     users,
     viewer,
 )
+from gaitloop.api.security import SecurityHeaders, install_docs
 from gaitloop.config import AppSettings, get_settings
 from gaitloop.db.engine import make_engine, make_session_factory
 
@@ -36,6 +38,14 @@ __all__ = ["FRONTEND_DIR", "create_app"]
 
 FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
 API_PREFIX = "/api/v1"
+
+
+class GaitloopAPI(FastAPI):
+    """FastAPI whose whole middleware stack, the 500 handler included, sits inside
+    :class:`~gaitloop.api.security.SecurityHeaders`: every response carries the headers."""
+
+    def build_middleware_stack(self) -> ASGIApp:
+        return SecurityHeaders(super().build_middleware_stack(), self.state.settings)
 
 
 def create_app(settings: AppSettings | None = None) -> FastAPI:
@@ -53,12 +63,12 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
             stop_background_services(app)
             app.state.engine.dispose()
 
-    app = FastAPI(
+    app = GaitloopAPI(
         title="gaitloop",
         version=__version__,
         description="Rating-based recommendations for gait-rehabilitation robot settings.",
         lifespan=lifespan,
-        docs_url="/docs",
+        docs_url=None,  # install_docs: Swagger UI from local assets, no CDN
         openapi_url=f"{API_PREFIX}/openapi.json",
     )
     app.state.settings = settings
@@ -84,6 +94,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     app.include_router(session_device.router, prefix=API_PREFIX)
     app.include_router(viewer.router, prefix=API_PREFIX)
     app.include_router(study.router, prefix=API_PREFIX)
+    install_docs(app, app.openapi_url)
     if FRONTEND_DIR.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True), name="frontend")
     return app

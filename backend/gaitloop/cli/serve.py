@@ -32,6 +32,7 @@ def run_server(
         workers=n_workers,
         reload=reload,
         log_level=settings.log_level,
+        server_header=False,  # no "server: uvicorn" (docs/reliability.md, Hardening)
     )
 
 
