@@ -292,8 +292,9 @@ def import_study_cmd(
     manifest and files changes nothing."""
     from tqdm import tqdm
 
+    from gaitloop.db.engine import read_only
     from gaitloop.services.audit import NamedActor
-    from gaitloop.services.study_import import StudyImportError, import_study
+    from gaitloop.services.study_import import StudyImportError, check_import, write_import
     from gaitloop.services.study_sources import source_from_path
 
     raters: dict[str, str] = {}
@@ -310,9 +311,12 @@ def import_study_cmd(
 
         try:
             source = source_from_path(manifest)
+            with read_only(f) as db:  # pass 1 reads only: a server on the database goes on
+                plan = check_import(db, source, raters=raters, progress=progress)
             with f.begin() as db:
-                summary = import_study(db, NamedActor("cli"), source, raters=raters,
-                                       progress=progress)
+                summary = write_import(db, NamedActor("cli"), plan, progress=progress)
+            bar.n = 100
+            bar.refresh()
         except StudyImportError as exc:
             bar.close()
             if as_json:

@@ -13,6 +13,7 @@ import hashlib
 import io
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,19 +32,32 @@ from gaitloop.services.recording_formats import (
     parse_upload,
     with_file_name,
 )
-from gaitloop.services.recording_store import decode_recording, encode_recording
+from gaitloop.services.recording_store import EncodedRecording, decode_recording, encode_recording
 
-__all__ = ["UploadError", "metadata", "recording_csv", "recording_of", "store_upload"]
+__all__ = ["PreparedUpload", "UploadError", "metadata", "prepare_upload", "recording_csv",
+           "recording_of", "store_prepared", "store_upload"]
 
 
 def recording_of(db: Session, condition_id: int) -> Recording | None:
     return db.scalar(select(Recording).where(Recording.condition_id == condition_id))
 
 
-def store_upload(
-    db: Session,
-    actor: Actor,
-    condition: Condition,
+@dataclass(frozen=True)
+class PreparedUpload:
+    """A checked recording ready to store: what :func:`prepare_upload` computed from a file."""
+
+    raw_sha256: str
+    raw_bytes: int
+    format: str
+    encoded: EncodedRecording
+    features: dict[str, Any]
+    transient_s: float
+    filename: str | None
+    channel_map: dict[str, str] | None
+    converted: Any
+
+
+def prepare_upload(
     raw: bytes,
     fmt: str,
     sample_rate: float | None = None,
@@ -51,13 +65,10 @@ def store_upload(
     transient_s: float = TRANSIENT_S,
     channel_map: Mapping[str, str] | None = None,
     filename: str | None = None,
-) -> Recording:
-    """Validate ``raw`` (``fmt`` csv | json), compute features and store it for ``condition``.
+) -> PreparedUpload:
+    """Parse and check ``raw`` (``fmt`` csv | json) and compute its features; no database.
 
     Args:
-        db: the unit of work (nothing is added to it unless every check passed).
-        actor: who uploads (a person or a device token).
-        condition: the condition the recording belongs to (one recording per condition).
         raw: the uploaded file's bytes.
         fmt: ``csv`` or ``json``.
         sample_rate: Hz; see :func:`parse_upload`.
@@ -67,12 +78,8 @@ def store_upload(
         filename: the uploaded file's name; every error message starts with it.
 
     Raises:
-        UploadError (422, or 409 when the condition already has a recording).
+        UploadError (422) naming the file, row and column.
     """
-    if recording_of(db, condition.id) is not None:
-        raise with_file_name(UploadError(
-            f"condition {condition.id} already has a recording; recordings are not replaced",
-            "condition_id", status=409), filename)
     if isinstance(transient_s, bool) or not math.isfinite(transient_s) or transient_s < 0:
         raise with_file_name(UploadError(
             f"transient_s: {transient_s!r} s; the transient is a number of seconds ≥ 0",
@@ -89,23 +96,68 @@ def store_upload(
         err = located_error(exc, parsed.locate, f"features cannot be computed with transient_s = "
                                            f"{transient_s:g} s: ")
         raise with_file_name(err, filename) from None
-    enc = encode_recording(rec)
+    return PreparedUpload(
+        raw_sha256=hashlib.sha256(raw).hexdigest(), raw_bytes=len(raw), format=parsed.format,
+        encoded=encode_recording(rec), features=features_to_json(features, transient_s),
+        transient_s=float(transient_s), filename=filename,
+        channel_map=dict(channel_map) if channel_map else None, converted=parsed.converted)
+
+
+def store_prepared(db: Session, actor: Actor, condition: Condition,
+                   prepared: PreparedUpload) -> Recording:
+    """Store a :func:`prepare_upload` result as ``condition``'s recording, with its audit entry.
+
+    Raises:
+        UploadError (409) when the condition already has a recording.
+    """
+    _refuse_second(db, condition, prepared.filename)
+    enc = prepared.encoded
     row = Recording(
         condition_id=condition.id, source="device" if actor.kind == "device" else "upload",
         sample_rate=enc.sample_rate, n_samples=enc.n_samples, channels=enc.channels,
-        data=enc.data, sha256=enc.sha256, features=features_to_json(features, transient_s),
+        data=enc.data, sha256=enc.sha256, features=prepared.features,
     )
     db.add(row)
     db.flush()
     record(db, actor, "recording.create", "recording", row.id, after={
-        "condition_id": condition.id, "source": row.source, "format": parsed.format,
+        "condition_id": condition.id, "source": row.source, "format": prepared.format,
         "sample_rate": row.sample_rate, "n_samples": row.n_samples, "channels": row.channels,
-        "sha256": row.sha256, "file_sha256": hashlib.sha256(raw).hexdigest(), "bytes": len(raw),
-        "filename": filename, "transient_s": float(transient_s),
-        "channel_map": dict(channel_map) if channel_map else None,
-        "converted_units": parsed.converted or None,
+        "sha256": row.sha256, "file_sha256": prepared.raw_sha256, "bytes": prepared.raw_bytes,
+        "filename": prepared.filename, "transient_s": prepared.transient_s,
+        "channel_map": prepared.channel_map, "converted_units": prepared.converted or None,
     })
     return row
+
+
+def store_upload(
+    db: Session,
+    actor: Actor,
+    condition: Condition,
+    raw: bytes,
+    fmt: str,
+    sample_rate: float | None = None,
+    *,
+    transient_s: float = TRANSIENT_S,
+    channel_map: Mapping[str, str] | None = None,
+    filename: str | None = None,
+) -> Recording:
+    """Validate ``raw``, compute features and store it for ``condition``
+    (:func:`prepare_upload` then :func:`store_prepared`; the arguments are theirs).
+
+    Raises:
+        UploadError (422, or 409 when the condition already has a recording).
+    """
+    _refuse_second(db, condition, filename)  # before parsing: the cheap refusal first
+    prepared = prepare_upload(raw, fmt, sample_rate, transient_s=transient_s,
+                              channel_map=channel_map, filename=filename)
+    return store_prepared(db, actor, condition, prepared)
+
+
+def _refuse_second(db: Session, condition: Condition, filename: str | None) -> None:
+    if recording_of(db, condition.id) is not None:
+        raise with_file_name(UploadError(
+            f"condition {condition.id} already has a recording; recordings are not replaced",
+            "condition_id", status=409), filename)
 
 
 def recording_csv(row: Recording) -> str:

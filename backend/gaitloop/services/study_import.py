@@ -30,14 +30,14 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from gaitloop.core.settings import SETTING_KEYS
+from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS, SettingsError, validate
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Rating, StudyImport, StudySession, Subject, User
 from gaitloop.services.accounts import hash_password
 from gaitloop.services.audit import Actor, record
 from gaitloop.services.channel_maps import channel_map_by_name
 from gaitloop.services.errors import ServiceError
-from gaitloop.services.recordings import store_upload
+from gaitloop.services.recordings import PreparedUpload, prepare_upload, store_prepared
 from gaitloop.services.sessions import add_condition, create_session
 from gaitloop.services.study_manifest import (
     ManifestRow,
@@ -47,9 +47,10 @@ from gaitloop.services.study_manifest import (
     read_manifest,
 )
 from gaitloop.services.study_sources import StudySource
-from gaitloop.services.subjects import check_code, create_subject
+from gaitloop.services.subjects import bounds_of, check_code, create_subject
 
-__all__ = ["ImportSummary", "StudyImportError", "import_study"]
+__all__ = ["ImportPlan", "ImportSummary", "StudyImportError", "check_import", "import_study",
+           "write_import"]
 
 Progress = Callable[[float, str], None]
 _IMPORTED_RATER = "Imported rater"
@@ -72,9 +73,24 @@ class ImportSummary:
     raters: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    write_seconds: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
+
+
+@dataclass
+class ImportPlan:
+    """What :func:`check_import` found and prepared: everything :func:`write_import` needs."""
+
+    source: StudySource
+    digest: str
+    rows: list[ManifestRow]
+    subjects: dict[str, SubjectFacts]
+    raters: dict[str, tuple[int | None, str]]
+    prepared: dict[int, PreparedUpload]
+    previous_import: int | None
+    started: float
 
 
 def import_study(
@@ -86,16 +102,27 @@ def import_study(
     progress: Progress | None = None,
     record_as: StudyImport | None = None,
 ) -> ImportSummary:
-    """Import ``source`` into ``db`` (see the module docstring).
+    """:func:`check_import` then :func:`write_import` in one session (see the module
+    docstring)."""
+    plan = check_import(db, source, raters=raters, progress=progress)
+    return write_import(db, actor, plan, record_as=record_as, progress=progress)
+
+
+def check_import(
+    db: Session,
+    source: StudySource,
+    *,
+    raters: Mapping[str, str] | None = None,
+    progress: Progress | None = None,
+) -> ImportPlan:
+    """Pass 1: read and check everything, parse every recording; writes nothing.
 
     Args:
         raters: manifest rater name → username of an existing account.
-        progress: called with (fraction 0..1, message) as rows are written.
-        record_as: the :class:`StudyImport` row to complete (the UI's upload); without it a new
-            row is added.
+        progress: called with (fraction 0..0.9, message) per recording checked.
 
     Raises:
-        StudyImportError listing every problem (the caller rolls back).
+        StudyImportError listing every problem found.
     """
     t0 = time.perf_counter()
     report = progress or (lambda _f, _m: None)
@@ -108,25 +135,86 @@ def import_study(
     rows, subjects, problems = read_manifest(text)
     files, digest = _read_files(source, rows, problems)
     rater_ids = _raters(db, rows, dict(raters or {}), problems)
-    _check_subjects(db, subjects, problems)
+    bounds = _check_subjects(db, subjects, problems)
+    previous = db.scalar(select(StudyImport.id).where(StudyImport.digest == digest))
+    prepared: dict[int, PreparedUpload] = {}
+    if previous is None:
+        maps: dict[str, dict[str, str]] = {}
+        for i, row in enumerate(rows):
+            report(0.9 * i / max(1, len(rows)), f"checking recording {i + 1} of {len(rows)}")
+            _check_settings(row, bounds.get(row.subject, {}), problems)
+            if row.recording in files:
+                got = _prepare(db, row, files[row.recording], maps, problems)
+                if got is not None:
+                    prepared[row.row] = got
     if problems:
         raise StudyImportError(source.name, problems)
-    previous = db.scalar(select(StudyImport).where(StudyImport.digest == digest))
-    if previous is not None:
-        summary = ImportSummary(digest, unchanged=True, previous_import=previous.id,
-                                seconds=round(time.perf_counter() - t0, 3))
-        _finish_record(db, actor, source, record_as, "unchanged", None, summary)
+    return ImportPlan(source, digest, rows, subjects, rater_ids, prepared, previous, t0)
+
+
+def write_import(
+    db: Session,
+    actor: Actor,
+    plan: ImportPlan,
+    *,
+    record_as: StudyImport | None = None,
+    progress: Progress | None = None,
+) -> ImportSummary:
+    """Pass 2: write a checked plan through the services, one savepoint per row.
+
+    ``progress`` is called once, before the first write (a job's progress rows cannot be written
+    while SQLite's write lock is held).
+
+    Raises:
+        StudyImportError listing every problem the services found (the caller rolls back).
+    """
+    report = progress or (lambda _f, _m: None)
+    source = plan.source
+    if plan.previous_import is not None:
+        summary = ImportSummary(plan.digest, unchanged=True, previous_import=plan.previous_import,
+                                seconds=round(time.perf_counter() - plan.started, 3))
         report(1.0, "already imported")
+        _finish_record(db, actor, source, record_as, "unchanged", None, summary)
         return summary
-    summary = ImportSummary(digest, notes=list(source.notes))
-    summary.raters = {name: username for name, (_, username) in rater_ids.items()}
-    _write(db, actor, source, rows, subjects, files, rater_ids, summary, problems, report)
+    report(0.9, f"writing {len(plan.rows)} conditions")
+    t_write = time.perf_counter()
+    summary = ImportSummary(plan.digest, notes=list(source.notes))
+    summary.raters = {name: username for name, (_, username) in plan.raters.items()}
+    problems: list[Problem] = []
+    _write(db, actor, plan, summary, problems)
     if problems:
         raise StudyImportError(source.name, problems)
-    summary.seconds = round(time.perf_counter() - t0, 3)
-    _finish_record(db, actor, source, record_as, "imported", digest, summary)
-    report(1.0, "imported")
+    summary.seconds = round(time.perf_counter() - plan.started, 3)
+    summary.write_seconds = round(time.perf_counter() - t_write, 3)
+    _finish_record(db, actor, source, record_as, "imported", plan.digest, summary)
     return summary
+
+
+def _check_settings(row: ManifestRow, bounds: dict[str, tuple[float, float]],
+                    problems: list[Problem]) -> None:
+    try:
+        validate({**FIXED_DEFAULTS, **row.settings}, bounds)
+    except SettingsError as exc:
+        problems.append(Problem(str(exc), row.row, exc.field))
+
+
+def _prepare(db: Session, row: ManifestRow, raw: bytes, maps: dict[str, dict[str, str]],
+             problems: list[Problem]) -> PreparedUpload | None:
+    try:
+        mapping = None
+        if row.channel_map:
+            if row.channel_map not in maps:
+                maps[row.channel_map] = channel_map_by_name(db, row.channel_map)
+            mapping = maps[row.channel_map]
+        fmt = PurePosixPath(row.recording).suffix.lower().lstrip(".")
+        extra: dict[str, Any] = {} if row.transient_s is None else {"transient_s": row.transient_s}
+        return prepare_upload(raw, fmt, row.sample_rate, channel_map=mapping,
+                              filename=row.recording, **extra)
+    except ServiceError as exc:
+        column = "channel_map" if exc.field == "channel_map_name" else (
+            "transient_s" if exc.field == "transient_s" else "recording")
+        problems.append(Problem(str(exc), row.row, column))
+        return None
 
 
 def _read_files(source: StudySource, rows: list[ManifestRow],
@@ -193,7 +281,9 @@ def _raters(db: Session, rows: list[ManifestRow], mapping: dict[str, str],
 
 
 def _check_subjects(db: Session, subjects: dict[str, SubjectFacts],
-                    problems: list[Problem]) -> None:
+                    problems: list[Problem]) -> dict[str, dict[str, tuple[float, float]]]:
+    """Check the manifest's subjects; returns the safety bounds of those already stored."""
+    bounds: dict[str, dict[str, tuple[float, float]]] = {}
     for code, facts in subjects.items():
         try:
             check_code(code)
@@ -211,19 +301,19 @@ def _check_subjects(db: Session, subjects: dict[str, SubjectFacts],
                     problems.append(Problem(f"subject {code!r} is new, so its {col} is needed",
                                             facts.row, col))
             continue
+        bounds[code] = bounds_of(stored)
         for col, value in facts.body.items():
             if getattr(stored, col) != value:
                 problems.append(Problem(
                     f"subject {code!r} exists with {col} {getattr(stored, col)!r}, not "
                     f"{value!r}", facts.row, col))
+    return bounds
 
 
-def _write(db: Session, actor: Actor, source: StudySource, rows: list[ManifestRow],
-           subjects: dict[str, SubjectFacts], files: dict[str, bytes],
-           rater_ids: dict[str, tuple[int | None, str]], summary: ImportSummary,
-           problems: list[Problem], report: Progress) -> None:
+def _write(db: Session, actor: Actor, plan: ImportPlan, summary: ImportSummary,
+           problems: list[Problem]) -> None:
     subject_ids: dict[str, int] = {}
-    for code, facts in subjects.items():
+    for code, facts in plan.subjects.items():
         stored = db.scalar(select(Subject).where(Subject.code == code))
         if stored is not None:
             subject_ids[code] = stored.id
@@ -239,12 +329,9 @@ def _write(db: Session, actor: Actor, source: StudySource, rows: list[ManifestRo
             continue
         subject_ids[code] = created.id
         summary.subjects_created += 1
-    ids = {name: _rater_account(db, uid, code) for name, (uid, code) in rater_ids.items()}
+    ids = {name: _rater_account(db, uid, code) for name, (uid, code) in plan.raters.items()}
     sessions: dict[tuple[str, str], StudySession] = {}
-    maps: dict[str, dict[str, str]] = {}
-    ordered = sorted(rows, key=lambda r: (r.subject, r.session, r.order))
-    for i, row in enumerate(ordered):
-        report(0.05 + 0.9 * i / len(ordered), f"condition {i + 1} of {len(ordered)}")
+    for row in sorted(plan.rows, key=lambda r: (r.subject, r.session, r.order)):
         if row.subject not in subject_ids:
             continue
         key = (row.subject, row.session)
@@ -252,17 +339,22 @@ def _write(db: Session, actor: Actor, source: StudySource, rows: list[ManifestRo
             subject = db.get(Subject, subject_ids[row.subject])
             assert subject is not None
             session = create_session(db, actor, subject, kind="data_collection",
-                                     hardware_notes=f"Imported from {source.name}, session "
+                                     hardware_notes=f"Imported from {plan.source.name}, session "
                                                     f"{row.session}")
             session.source = "import"
             sessions[key] = session
             summary.sessions += 1
         try:
             with db.begin_nested():
-                _write_row(db, actor, sessions[key], row, files[row.recording], ids, maps)
+                cond = add_condition(db, actor, sessions[key], row.settings, row.label)
+                store_prepared(db, actor, cond, plan.prepared[row.row])
+                for name, phases in row.ratings.items():
+                    for phase, value in phases.items():
+                        db.add(Rating(condition_id=cond.id, rater_id=ids[name], phase=phase,
+                                      value=value))
+                db.flush()
         except ServiceError as exc:
-            column = "recording" if exc.field in (None, "condition_id") or not exc.field.startswith(
-                "settings") else _column(exc.field)
+            column = _column(exc.field) if (exc.field or "").startswith("settings") else "recording"
             problems.append(Problem(str(exc), row.row, column))
             continue
         summary.conditions += 1
@@ -271,24 +363,6 @@ def _write(db: Session, actor: Actor, source: StudySource, rows: list[ManifestRo
     now = utcnow()
     for session in sessions.values():
         session.status, session.ended_at = "finished", now
-    db.flush()
-
-
-def _write_row(db: Session, actor: Actor, session: StudySession, row: ManifestRow, raw: bytes,
-               raters: dict[str, int], maps: dict[str, dict[str, str]]) -> None:
-    cond = add_condition(db, actor, session, row.settings, row.label)
-    mapping = None
-    if row.channel_map:
-        if row.channel_map not in maps:
-            maps[row.channel_map] = channel_map_by_name(db, row.channel_map)
-        mapping = maps[row.channel_map]
-    fmt = PurePosixPath(row.recording).suffix.lower().lstrip(".")
-    extra: dict[str, Any] = {} if row.transient_s is None else {"transient_s": row.transient_s}
-    store_upload(db, actor, cond, raw, fmt, row.sample_rate, channel_map=mapping,
-                 filename=row.recording, **extra)
-    for name, phases in row.ratings.items():
-        for phase, value in phases.items():
-            db.add(Rating(condition_id=cond.id, rater_id=raters[name], phase=phase, value=value))
     db.flush()
 
 

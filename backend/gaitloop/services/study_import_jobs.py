@@ -2,9 +2,9 @@
 outside the request, with progress by condition written.
 
 :func:`create_import` stores the upload on a ``study_imports`` row and queues the job in the
-caller's transaction. The job (:func:`run_import_job`) imports in one write transaction; a
-refused import stores its problems on the row (nothing of the study is written), and the upload
-is cleared either way.
+caller's transaction. The job (:func:`run_import_job`) checks everything in a read session (with
+progress per recording), then writes the study in one write transaction; a refused import stores
+its problems on the row (nothing of the study is written), and the upload is cleared either way.
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.db.base import utcnow
+from gaitloop.db.engine import read_only
 from gaitloop.db.models import Job, StudyImport, User
 from gaitloop.services import jobs
 from gaitloop.services.audit import NamedActor
-from gaitloop.services.study_import import StudyImportError, import_study
+from gaitloop.services.study_import import StudyImportError, check_import, write_import
 from gaitloop.services.study_sources import source_from_zip
 
 __all__ = ["KIND", "create_import", "import_state", "list_imports", "run_import_job"]
@@ -51,11 +52,13 @@ def run_import_job(factory: sessionmaker[Session], job: Job, progress) -> dict[s
         username = db.scalar(select(User.username).where(User.id == user_id)) or "import"
     actor = NamedActor(username, user_id)
     try:
+        source = source_from_zip(data, filename)
+        with read_only(factory) as db:  # pass 1 reads only, so its progress rows can be written
+            plan = check_import(db, source, raters=job.params.get("raters") or {},
+                                progress=progress)
+        progress(0.9, f"writing {len(plan.rows)} conditions")
         with factory.begin() as db:
-            row = db.get(StudyImport, import_id)
-            summary = import_study(db, actor, source_from_zip(data, filename),
-                                   raters=job.params.get("raters") or {}, progress=progress,
-                                   record_as=row)
+            summary = write_import(db, actor, plan, record_as=db.get(StudyImport, import_id))
     except StudyImportError as exc:
         with factory.begin() as db:
             row = db.get(StudyImport, import_id)
