@@ -41,6 +41,9 @@ MATRIX: list[tuple[str, str, dict | None, set[str]]] = [
     ("GET", "/study/exports", None, {R, A}),
     ("GET", "/study/exports/{export}", None, {R, A}),
     ("GET", "/study/exports/{export}/download", None, {R, A}),
+    ("POST", "/study/imports", None, {R, A}),
+    ("GET", "/study/imports", None, {R, A}),
+    ("GET", "/study/imports/{study_import}", None, {R, A}),
 ]
 
 
@@ -59,7 +62,9 @@ def world(client_as, make_user, api_app, db_session_factory):  # type: ignore[no
     api_app.state.job_runner = DeferredRunner(db_session_factory)
     export = clients[R].post(f"{API}/study/exports", json={"format": "json", "signals": False})
     api_app.state.job_runner.run()  # a stored export to download
-    ids = {"subject": subject["id"], "session": session["id"], "user": user_id,
+    study_import = clients[R].post(f"{API}/study/imports", content=b"not a zip",
+                                   headers={"Content-Type": "application/zip"}).json()
+    ids = {"study_import": study_import["id"], "subject": subject["id"], "session": session["id"], "user": user_id,
            "protocol_session": protocol_session["id"], "condition": condition["id"],
            "export": export.json()["export_id"]}
     return clients, ids
