@@ -23,7 +23,7 @@ from sqlalchemy.orm import Session
 from gaitloop.core.features import extract_features
 from gaitloop.core.protocol import TRANSIENT_S
 from gaitloop.core.signals import CHANNEL_UNITS, RecordingError
-from gaitloop.db.models import Condition, Recording
+from gaitloop.db.models import Condition, Recording, Trial, TrialStep
 from gaitloop.services.audit import Actor, record
 from gaitloop.services.feature_store import features_to_json, skip_s_of
 from gaitloop.services.recording_formats import (
@@ -154,10 +154,18 @@ def store_upload(
 
 
 def _refuse_second(db: Session, condition: Condition, filename: str | None) -> None:
+    """409 when the condition has a recording, or is a step of a live trial (whose signals the
+    trial records itself)."""
     if recording_of(db, condition.id) is not None:
         raise with_file_name(UploadError(
             f"condition {condition.id} already has a recording; recordings are not replaced",
             "condition_id", status=409), filename)
+    live = db.scalar(select(Trial.id).join(TrialStep, TrialStep.trial_id == Trial.id).where(
+        TrialStep.condition_id == condition.id, Trial.state == "running"))
+    if live is not None:
+        raise with_file_name(UploadError(
+            f"condition {condition.id} is a step of live trial {live}, which records its own "
+            "signals", "condition_id", status=409), filename)
 
 
 def recording_csv(row: Recording) -> str:

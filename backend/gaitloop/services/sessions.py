@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from gaitloop.core.settings import FIXED_DEFAULTS, FIXED_SETTINGS, SettingsError, setting, validate
 from gaitloop.db.base import utcnow
-from gaitloop.db.models import Condition, StudySession, Subject
+from gaitloop.db.models import Condition, StudySession, Subject, Trial
 from gaitloop.services.audit import Actor, record
 from gaitloop.services.errors import ServiceError
 from gaitloop.services.protocols import PROTOCOLS, deviation_label, plan_protocol
@@ -29,6 +29,7 @@ __all__ = [
     "conditions_of",
     "create_session",
     "session_snapshot",
+    "trial_of",
     "update_session",
 ]
 
@@ -134,6 +135,11 @@ def create_session(
     return session
 
 
+def trial_of(db: Session, session_id: int) -> Trial | None:
+    """The live trial that runs in session ``session_id``, if any (a trial owns its session)."""
+    return db.scalar(select(Trial).where(Trial.session_id == session_id))
+
+
 def add_condition(
     db: Session,
     actor: Actor,
@@ -141,9 +147,15 @@ def add_condition(
     settings: Mapping[str, float],
     label: str = "",
 ) -> Condition:
-    """Append a condition with validated settings (fixed ones default to the session's)."""
+    """Append a condition with validated settings (fixed ones default to the session's).
+
+    A trial's session takes none: its conditions are the trial's steps (409)."""
     if session.status != "open":
         raise SessionError(f"session {session.id} is {session.status}", "session_id", 409)
+    trial = trial_of(db, session.id)
+    if trial is not None:
+        raise SessionError(f"session {session.id} belongs to trial {trial.id}: its conditions "
+                           "are the trial's steps, which the trial adds itself", "session_id", 409)
     subject = db.get(Subject, session.subject_id)
     assert subject is not None
     values = {**(session.fixed_settings or FIXED_DEFAULTS), **settings}
@@ -171,6 +183,10 @@ def update_session(
 ) -> StudySession:
     """Finish or abort an open session (then it takes no conditions or ratings) or edit notes."""
     before = session_snapshot(session)
+    trial = trial_of(db, session.id) if status is not None else None
+    if trial is not None and trial.state == "running" and status != session.status:
+        raise SessionError(f"session {session.id} runs live trial {trial.id}: finish or abort the "
+                           "trial, which ends its session", "status", 409)
     if status is not None and status != session.status:
         if session.status != "open":
             raise SessionError(f"session {session.id} is {session.status} already", "status", 409)
