@@ -13,7 +13,10 @@ from typing import Literal
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-__all__ = ["AppSettings", "ConfigError", "get_settings"]
+__all__ = ["MIN_SECRET_KEY_LENGTH", "AppSettings", "ConfigError", "get_settings"]
+
+#: the shortest secret key accepted (a guessable key would let anyone forge what it signs)
+MIN_SECRET_KEY_LENGTH = 32
 
 
 class ConfigError(ValueError):
@@ -73,9 +76,15 @@ class AppSettings(BaseSettings):
         return self.database_url.startswith("sqlite")
 
     def require_secret_key(self) -> str:
-        """The secret key; in demo mode one is generated once and kept in ``data_dir``."""
+        """The secret key (at least :data:`MIN_SECRET_KEY_LENGTH` characters); in demo mode one
+        is generated once and kept in ``data_dir``."""
         if self.secret_key is not None:
-            return self.secret_key.get_secret_value()
+            key = self.secret_key.get_secret_value()
+            if len(key.strip()) < MIN_SECRET_KEY_LENGTH:
+                raise ConfigError(
+                    f"GAITLOOP_SECRET_KEY must have at least {MIN_SECRET_KEY_LENGTH} characters "
+                    "(make one with: python -c 'import secrets; print(secrets.token_urlsafe(48))')")
+            return key
         if not self.demo:
             raise ConfigError("GAITLOOP_SECRET_KEY is required unless GAITLOOP_DEMO=1")
         import secrets

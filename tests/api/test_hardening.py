@@ -159,3 +159,127 @@ def test_serve_sends_no_server_header(monkeypatch, tmp_path) -> None:
     monkeypatch.setattr(uvicorn, "run", lambda *a, **kw: seen.update(kw))
     run_server(AppSettings(demo=True, data_dir=tmp_path))
     assert seen["server_header"] is False
+
+
+# ---------------------------------------------------------------------------------------------
+# Item 13: passwords, admins and themselves, strict ratings, nested JSON, huge ids, secret key
+
+WEAK = {"short": "shortpw1!", "password12": "password12", "Password2024!": "Password2024!",
+        "ten a's": "aaaaaaaaaa", "two letters": "abababababab", "digit run": "1234567890",
+        "keyboard run": "qwertyuiop", "welcome": "welcome123", "admin": "admin123456"}
+
+
+@pytest.mark.parametrize("password", WEAK.values(), ids=WEAK.keys())
+def test_weak_passwords_are_refused_wherever_they_are_set(client_as, make_user, password) -> None:
+    admin = client_as("admin")
+    res = admin.post(f"{API}/users", json={"username": "new.person", "role": "therapist",
+                                           "password": password})
+    assert res.status_code == 422 and res.json()["error"]["field"] == "password", res.text
+    _, uid = make_user("therapist")
+    res = admin.patch(f"{API}/users/{uid}", json={"password": password})
+    assert res.status_code == 422 and res.json()["error"]["field"] == "password", res.text
+
+
+def test_a_password_may_not_be_or_contain_the_username(client_as, make_user) -> None:
+    admin = client_as("admin")
+    for password in ("marta.lopez", "Marta.Lopez-2026", "my-marta.lopez-pw"):
+        res = admin.post(f"{API}/users", json={"username": "marta.lopez", "role": "therapist",
+                                               "password": password})
+        assert res.status_code == 422, password
+        assert "username" in res.json()["error"]["message"]
+    _, uid = make_user("therapist", username="jan.novak")
+    assert admin.patch(f"{API}/users/{uid}", json={"password": "x-jan.novak-x"}).status_code == 422
+    # a good phrase passes; a two-letter username inside a long phrase says nothing
+    assert admin.post(f"{API}/users", json={"username": "jo", "role": "therapist",
+                                            "password": "mojo-horse-battery"}).status_code == 201
+    assert admin.patch(f"{API}/users/{uid}",
+                       json={"password": "orange-kayak-47-tundra"}).status_code == 200
+
+
+def test_an_admin_cannot_demote_or_deactivate_themselves(client_as) -> None:
+    me, other = client_as("admin"), client_as("admin")
+    my_id = me.principal.user_id
+    for change in ({"role": "researcher"}, {"active": False}):
+        res = me.patch(f"{API}/users/{my_id}", json=change)
+        assert res.status_code == 409, res.text
+        assert "themselves" in res.json()["error"]["message"]
+    assert me.get(f"{API}/auth/me").json()["role"] == "admin"
+    assert me.patch(f"{API}/users/{my_id}", json={"display_name": "Me"}).status_code == 200
+    assert other.patch(f"{API}/users/{my_id}", json={"role": "researcher"}).status_code == 200
+
+
+def _condition(client) -> int:
+    subject = new_subject(client)
+    session = new_session(client, subject["id"])
+    res = client.post(f"{API}/sessions/{session['id']}/conditions", json={"settings": IPG})
+    return int(res.json()["id"])
+
+
+@pytest.mark.parametrize("value", [True, False, "2", 2.0])
+def test_ratings_are_integers_not_booleans(client_as, value) -> None:
+    t = client_as("therapist")
+    cid = _condition(t)
+    for body in ({"phase": "HS", "value": value}, {"ratings": {"HS": value}}):
+        res = t.post(f"{API}/conditions/{cid}/ratings", json=body)
+        assert res.status_code == 422, (body, res.text)
+    assert t.get(f"{API}/conditions/{cid}/ratings").json()["mine"] == []
+    steps = {"HS": 2, "MS": 2, "TO": 2, "MSW": value}
+    res = client_as("clinician").post(f"{API}/trials/999999/steps/0/ratings", json=steps)
+    assert res.status_code == 422, res.text  # the body is refused before the trial is looked up
+
+
+def test_deeply_nested_json_is_a_client_error(client_as) -> None:
+    t = client_as("therapist")
+    cid = _condition(t)
+    deep = "[" * 5000 + "]" * 5000
+    json_type = {"content-type": "application/json"}
+    for path, body in ((f"{API}/subjects", '{"code": ' + deep + "}"),
+                       (f"{API}/conditions/{cid}/recording", deep),
+                       (f"{API}/conditions/{cid}/recording",
+                        '{"sample_rate": 100, "channels": {"gait_index": ' + deep + "}}")):
+        res = t.post(path, content=body, headers=json_type)
+        assert res.status_code in (400, 422), (path, res.status_code, res.text)
+    assert t.get(f"{API}/conditions/{cid}/recording").status_code == 404  # nothing stored
+
+
+@pytest.mark.parametrize("big", [2**31, 2**63, -(2**63) - 1], ids=["2^31", "2^63", "-2^63-1"])
+def test_huge_ids_in_paths_answer_404_on_every_route(api_app, client_as, big) -> None:
+    import re
+
+    client = client_as("admin")
+    answers = {}
+    for path, operations in api_app.openapi()["paths"].items():
+        if "{" not in path:
+            continue
+        for method in operations:
+            res = client.request(method, re.sub(r"\{[a-z_]+\}", str(big), path), json={})
+            answers[f"{method.upper()} {path}"] = res.status_code
+    assert len(answers) > 30
+    # such an id names no row, whoever asks (before: 500 from the database on many routes)
+    assert {k: v for k, v in answers.items() if v != 404} == {}
+
+
+def test_huge_ids_in_bodies_and_queries_are_422(client_as) -> None:
+    t = client_as("therapist")
+    for big in (2**31, 2**63):
+        res = t.post(f"{API}/sessions", json={"subject_id": big, "kind": "data_collection"})
+        assert res.status_code == 422, res.text
+        res = t.get(f"{API}/sessions", params={"offset": big})
+        assert res.status_code == 422, res.text
+        res = client_as("clinician").post(f"{API}/trials", json={"subject_id": big,
+                                                                 "scenario": 1})
+        assert res.status_code == 422, res.text
+
+
+def test_the_secret_key_must_be_long(tmp_path) -> None:
+    import typer
+
+    from gaitloop.cli.serve import run_server
+    from gaitloop.config import AppSettings, ConfigError
+
+    with pytest.raises(ConfigError, match="at least 32"):
+        AppSettings(secret_key="k" * 31, data_dir=tmp_path).require_secret_key()
+    with pytest.raises(typer.BadParameter, match="at least 32"):
+        run_server(AppSettings(secret_key="s3cret", data_dir=tmp_path))
+    key = "k" * 32
+    assert AppSettings(secret_key=key, data_dir=tmp_path).require_secret_key() == key

@@ -7,11 +7,12 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 import anyio.to_thread
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.staticfiles import StaticFiles
 from starlette.types import ASGIApp
 
 from gaitloop import __version__
+from gaitloop.api.deps import ids_in_range
 from gaitloop.api.errors import install_error_handlers
 from gaitloop.api.routes import auth as auth_routes
 from gaitloop.api.routes import (
@@ -69,7 +70,9 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         description="Rating-based recommendations for gait-rehabilitation robot settings.",
         lifespan=lifespan,
         docs_url=None,  # install_docs: Swagger UI from local assets, no CDN
+        redoc_url=None,  # ReDoc would load from a CDN
         openapi_url=f"{API_PREFIX}/openapi.json",
+        dependencies=[Depends(ids_in_range)],  # ids beyond the Integer columns: 404, not 500
     )
     app.state.settings = settings
     app.state.bus = None

@@ -9,19 +9,23 @@ short transaction of its own: :func:`write_session`.
 
 from __future__ import annotations
 
+import types
 from collections.abc import AsyncIterator, Callable, Iterator
 from contextlib import contextmanager
-from typing import Any, TypeVar
+from typing import Any, TypeVar, Union, get_args, get_origin
 
 from fastapi import Request
 from sqlalchemy.orm import Session
 
+from gaitloop.api.errors import APIError
+from gaitloop.api.schemas.common import MAX_ID
 from gaitloop.db.engine import mark_read_only, read_only
 
 __all__ = [
     "begin_request_session",
     "get_db",
     "identity_session",
+    "ids_in_range",
     "reads_only",
     "session_reads_only",
     "write_session",
@@ -30,6 +34,60 @@ __all__ = [
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 _MARK = "__gaitloop_reads_only__"
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _is_int(annotation: Any) -> bool:
+    if annotation is int:
+        return True
+    return get_origin(annotation) in (Union, types.UnionType) and int in get_args(annotation)
+
+
+def _int_params(route: Any) -> tuple[frozenset[str], frozenset[str]]:
+    """The names of ``route``'s integer path and query parameters (its dependencies' too),
+    worked out once per route and kept on it."""
+    known = getattr(route, "_gaitloop_int_params", None)
+    if known is None:
+        path: set[str] = set()
+        query: set[str] = set()
+        todo = [route.dependant]
+        while todo:
+            dep = todo.pop()
+            path.update(f.alias for f in dep.path_params if _is_int(f.field_info.annotation))
+            query.update(f.alias for f in dep.query_params if _is_int(f.field_info.annotation))
+            todo.extend(dep.dependencies)
+        known = (frozenset(path), frozenset(query))
+        route._gaitloop_int_params = known
+    return known
+
+
+def _too_big(text: str | None) -> bool:
+    try:
+        return text is not None and abs(int(text)) > MAX_ID
+    except ValueError:
+        return False  # not a number: the route's own validation answers 422
+
+
+async def ids_in_range(request: Request) -> None:
+    """An app-wide dependency: an integer path parameter beyond :data:`MAX_ID` names no row
+    (404, like any id that does not exist); an integer query parameter beyond it is a 422.
+
+    Ids are ``Integer`` columns (32-bit on PostgreSQL, 64-bit on SQLite); without this, such an
+    id reached the database, which refused to compare it: a 500. ``async`` so that it runs on
+    the event loop, not in the worker-thread pool.
+    """
+    route = request.scope.get("route")
+    if getattr(route, "dependant", None) is None:
+        return
+    path, query = _int_params(route)
+    for name in path:
+        if _too_big(request.path_params.get(name)):
+            noun = "step" if name == "index" else name.removesuffix("_id")
+            raise APIError(404, "not_found", f"{noun} {request.path_params[name]} not found",
+                           name)
+    for name in query:
+        if _too_big(request.query_params.get(name)):
+            raise APIError(422, "invalid", f"{name}: must be between {-MAX_ID} and {MAX_ID}",
+                           name)
 
 
 def reads_only(endpoint: F) -> F:

@@ -74,6 +74,15 @@ def install_error_handlers(app: FastAPI) -> None:
             message = f"{field}: {message}"
         return JSONResponse(error_body("invalid", message, field), status_code=422)
 
+    @app.exception_handler(RecursionError)
+    async def _too_deep(req: Request, exc: RecursionError) -> JSONResponse:
+        # json.loads of a body nested ~1000 levels deep, in a route that parses its own body
+        # (recording uploads, study imports); FastAPI's own body parsing answers 400 already
+        if "decoding a JSON" in str(exc):
+            return JSONResponse(error_body("bad_request", "the JSON document is nested too "
+                                           "deeply; nothing was changed"), status_code=400)
+        return await _unexpected(req, exc)
+
     @app.exception_handler(Exception)
     async def _unexpected(_req: Request, exc: Exception) -> JSONResponse:
         ref = uuid.uuid4().hex[:12]

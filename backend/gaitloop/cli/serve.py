@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from gaitloop.config import AppSettings
+from gaitloop.config import AppSettings, ConfigError
 
 
 def run_server(
@@ -20,7 +20,10 @@ def run_server(
 
     if settings.secret_key is None and not settings.demo:
         raise typer.BadParameter("set GAITLOOP_SECRET_KEY (or GAITLOOP_DEMO=1 for the demo)")
-    settings.require_secret_key()
+    try:
+        settings.require_secret_key()
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc)) from None
     n_workers = workers or settings.workers
     if n_workers > 1 and settings.is_sqlite:
         raise typer.BadParameter("several workers need PostgreSQL (GAITLOOP_DATABASE_URL)")

@@ -16,6 +16,7 @@ __all__ = [
     "MIN_PASSWORD_LENGTH",
     "AccountError",
     "UserInfo",
+    "check_password",
     "create_user",
     "hash_password",
     "list_users",
@@ -26,11 +27,46 @@ MIN_PASSWORD_LENGTH = 10
 _USERNAME = re.compile(r"^[a-z0-9][a-z0-9._-]{1,63}$")
 _hasher = PasswordHasher()  # argon2id with the library's current recommended parameters
 
+#: a username this long or longer may not appear inside the password (shorter ones only may not
+#: be the whole password: "jo" inside "mojo-horse-battery" says nothing about its strength)
+_USERNAME_IN_PASSWORD = 4
+#: the words of the most-used passwords; each also refused with digits or symbols around it
+#: ("password12", "Welcome2024!", "admin123456")
+_COMMON_WORDS = frozenset(["password", "passw0rd", "p@ssw0rd", "pass", "qwerty", "qwertz", "azerty", "asdf", "asdfgh", "asdfghjkl", "zxcvbnm", "welcome", "letmein", "admin", "administrator", "root", "user", "login", "iloveyou", "monkey", "dragon", "football", "baseball", "soccer", "master", "shadow", "sunshine", "princess", "trustno1", "changeme", "secret", "default", "abc", "abcdef", "abcdefg", "abcdefghij", "test", "testing", "guest", "hello", "freedom", "whatever", "starwars", "superman", "batman", "computer", "internet", "summer", "winter", "spring", "autumn", "gaitloop", "therapist", "clinician", "researcher", "hospital", "clinic", "lokomat"])
+#: keyboard and alphabet runs: a password that is a piece of one of these (either way) is refused
+_RUNS = ("0123456789" * 4, "abcdefghijklmnopqrstuvwxyz" * 2, "qwertyuiopasdfghjklzxcvbnm" * 2,
+         "1q2w3e4r5t6y7u8i9o0p" * 2)
+_AROUND = re.compile(r"^[\W\d_]*(.*?)[\W\d_]*$")
+
+
+def check_password(password: str, username: str) -> None:
+    """Refuse a weak password (AccountError, field ``password``): shorter than
+    :data:`MIN_PASSWORD_LENGTH`; the username, or containing it (usernames of 4 or more
+    characters); at most two distinct characters (``aaaaaaaaaa``, ``abababab12``); a keyboard or
+    alphabet run (``1234567890``, ``qwertyuiop``); or a very common password word with only
+    digits or symbols around it (``password12``, ``Welcome2024!``)."""
+    if len(password) < MIN_PASSWORD_LENGTH:
+        raise AccountError(
+            f"password must have at least {MIN_PASSWORD_LENGTH} characters", "password"
+        )
+    low, name = password.lower(), username.strip().lower()
+    if name and (low == name or (len(name) >= _USERNAME_IN_PASSWORD and name in low)):
+        raise AccountError("password must not contain the username", "password")
+    core = _AROUND.match(low).group(1)  # type: ignore[union-attr]  # the pattern always matches
+    if (len(set(low)) <= 2 or core in _COMMON_WORDS
+            or any(low in run or low[::-1] in run for run in _RUNS)):
+        raise AccountError("password is too common or too simple: choose a longer phrase of "
+                           "unrelated words", "password")
+
 
 class AccountError(ValueError):
-    def __init__(self, message: str, field: str | None = None) -> None:
+    """A refused account change; ``status`` is the HTTP status the API answers with (409 for a
+    conflict with the current state, 422 for an invalid value)."""
+
+    def __init__(self, message: str, field: str | None = None, status: int = 422) -> None:
         super().__init__(message)
         self.field = field
+        self.status = status
 
 
 @dataclass(frozen=True)
@@ -77,12 +113,9 @@ def create_user(
         )
     if role not in ROLES:
         raise AccountError(f"role must be one of {', '.join(ROLES)}", "role")
-    if len(password) < MIN_PASSWORD_LENGTH:
-        raise AccountError(
-            f"password must have at least {MIN_PASSWORD_LENGTH} characters", "password"
-        )
+    check_password(password, username)
     if session.scalar(select(User.id).where(User.username == username)) is not None:
-        raise AccountError(f"user {username!r} exists already", "username")
+        raise AccountError(f"user {username!r} exists already", "username", status=409)
     user = User(
         username=username,
         role=role,

@@ -1,7 +1,9 @@
 """User administration beyond creation: role, active flag, display name, password reset.
 
 Deactivating a user or resetting a password revokes the user's open sessions. The last active
-admin cannot be demoted or deactivated (nobody could manage accounts any more).
+admin cannot be demoted or deactivated (nobody could manage accounts any more), and no admin can
+demote or deactivate themselves (409: another admin must). Passwords follow
+:func:`~gaitloop.services.accounts.check_password`.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from gaitloop.db.models import ROLES, User
-from gaitloop.services.accounts import MIN_PASSWORD_LENGTH, AccountError, hash_password
+from gaitloop.services.accounts import AccountError, check_password, hash_password
 from gaitloop.services.audit import Actor, record
 from gaitloop.services.auth import revoke_user_sessions
 
@@ -52,10 +54,11 @@ def update_user(
     )
     if loses_admin and _active_admins(db) <= 1:
         raise AccountError("this is the last active admin; appoint another admin first", "role")
-    if password is not None and len(password) < MIN_PASSWORD_LENGTH:
-        raise AccountError(
-            f"password must have at least {MIN_PASSWORD_LENGTH} characters", "password"
-        )
+    if loses_admin and actor.user_id == user.id:
+        raise AccountError("an admin cannot demote or deactivate themselves; another admin "
+                           "must do it", "role" if active is not False else "active", status=409)
+    if password is not None:
+        check_password(password, user.username)
     if role is not None:
         user.role = role
     if active is not None:

@@ -25,8 +25,8 @@ def _out(user: User) -> UserOut:
 
 
 def _invalid(exc: AccountError) -> APIError:
-    status = 409 if "exists already" in str(exc) else 422
-    return APIError(status, "conflict" if status == 409 else "invalid", str(exc), exc.field)
+    return APIError(exc.status, "conflict" if exc.status == 409 else "invalid", str(exc),
+                    exc.field)
 
 
 @router.get("", response_model=list[UserOut], summary="List users")

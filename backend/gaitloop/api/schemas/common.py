@@ -5,14 +5,25 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator
+from pydantic import AfterValidator, Field, Strict
 
 from gaitloop.core.protocol import LIVE_STRATEGIES
 
-__all__ = ["LiveStrategy", "UTCTime"]
+__all__ = ["MAX_ID", "LiveStrategy", "RatingValue", "RowId", "UTCTime"]
+
+#: the largest row id: ids are ``Integer`` columns, 32-bit on PostgreSQL (SQLite's are 64-bit);
+#: a larger id names no row, and a database would refuse to compare it (a 500 before)
+MAX_ID = 2**31 - 1
 
 LiveStrategy = Literal[LIVE_STRATEGIES]  # type: ignore[valid-type]
 """A strategy name a live trial may run (:data:`gaitloop.core.protocol.LIVE_STRATEGIES`)."""
+
+
+RowId = Annotated[int, Field(ge=1, le=MAX_ID)]
+"""The id of a row named in a request body (1 … :data:`MAX_ID`; a larger one is a 422)."""
+
+RatingValue = Annotated[int, Strict(), Field(ge=1, le=3)]
+"""A rating, 1–3: a JSON integer only (``true``, ``2.0`` and ``"2"`` are refused)."""
 
 
 def _utc(moment: datetime) -> datetime:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from gaitloop.api.schemas.common import UTCTime
+from gaitloop.api.schemas.common import RatingValue, UTCTime
 
 __all__ = ["ConditionRatingsOut", "RatingOut", "RatingsIn", "RatingsOut"]
 
@@ -17,8 +17,9 @@ class RatingsIn(BaseModel):
         {"phase": "HS", "value": 3}, {"ratings": {"HS": 3, "MS": 2, "TO": 3, "MSW": 1}}]})
 
     phase: str | None = Field(None, description="HS | MS | TO | MSW")
-    value: int | None = Field(None, description="1 (safe, not physiological) … 3 (physiological)")
-    ratings: dict[str, int] | None = None
+    value: RatingValue | None = Field(
+        None, description="1 (safe, not physiological) … 3 (physiological)")
+    ratings: dict[str, RatingValue] | None = None
 
     @model_validator(mode="after")
     def _one_form(self) -> RatingsIn:

@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from gaitloop.api.schemas.common import UTCTime
+from gaitloop.api.schemas.common import RowId, UTCTime
 
 __all__ = ["ChannelMapIn", "ChannelMapOut", "RecordingOut"]
 
@@ -32,7 +32,7 @@ class ChannelMapIn(BaseModel):
 
     name: str = Field(min_length=1, max_length=64, description="unique; uploads name it")
     scope: Literal["device", "site"] = Field(description="one device's files, or the site's")
-    device_id: int | None = Field(None, description="the device's service-token id (scope device)")
+    device_id: RowId | None = Field(None, description="the device's service-token id (scope device)")
     mapping: dict[str, str] = Field(description="{file column: channel}, e.g. {\"HipL\": "
                                                 "\"hip_angle_left\"}")
 

@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gaitloop.api.schemas.common import UTCTime
+from gaitloop.api.schemas.common import RowId, UTCTime
 
 __all__ = [
     "ConditionIn",
@@ -21,7 +21,7 @@ __all__ = [
 class SessionIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    subject_id: int
+    subject_id: RowId
     kind: Literal["data_collection", "closed_loop"]
     protocol: Literal["table8", "multi_deviation"] | None = Field(
         None, description="plan 32 conditions relative to the IPG: the paper's Table VIII, or "

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from gaitloop.api.schemas.common import RowId
+
 
 class EvaluateIn(BaseModel):
     model_config = ConfigDict(extra="forbid", protected_namespaces=())
 
-    model_id: int | None = Field(None, description="model version id (default: the active one)")
+    model_id: RowId | None = Field(None, description="model version id (default: the active one)")
     splits: int = Field(20, ge=2, le=1000, description="random 80/20 splits K (paper: 500)")
     seed: int = Field(0, ge=0)
     levels: list[int] = Field(default_factory=lambda: [3, 2],
@@ -20,9 +22,9 @@ class EvaluateIn(BaseModel):
 class ReplayIn(BaseModel):
     model_config = ConfigDict(extra="forbid", protected_namespaces=())
 
-    model_id: int = Field(..., description="the model version to replay")
+    model_id: RowId = Field(..., description="the model version to replay")
     strategy: str | None = Field(None, description="default: the version's strategy")
-    trial_ids: list[int] | None = None
+    trial_ids: list[RowId] | None = None
     subject: list[str] | None = None
     kind: str | None = None
     date_from: str | None = None

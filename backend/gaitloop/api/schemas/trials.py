@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gaitloop.api.schemas.common import LiveStrategy
+from gaitloop.api.schemas.common import LiveStrategy, RatingValue, RowId
 
 __all__ = ["ApplyIn", "DeviceSettingsIn", "ResponseIn", "SamplesIn", "StepRatingsIn", "TrialIn"]
 
@@ -14,7 +14,7 @@ __all__ = ["ApplyIn", "DeviceSettingsIn", "ResponseIn", "SamplesIn", "StepRating
 class TrialIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    subject_id: int
+    subject_id: RowId
     device: Literal["virtual", "external"] = "virtual"
     initial_settings: dict[str, float] | None = Field(
         None, description="physical settings by key; required unless a virtual scenario is given"
@@ -22,7 +22,7 @@ class TrialIn(BaseModel):
     scenario: int | None = Field(None, ge=1, le=10, description="paper Table VI, 1–10")
     speedup: float = Field(1.0, ge=0.1, le=200, description="virtual device: × real time")
     strategy: LiveStrategy | None = None
-    model_id: int | None = Field(None, description="a ready model; the active one if omitted")
+    model_id: RowId | None = Field(None, description="a ready model; the active one if omitted")
 
 
 class ResponseIn(BaseModel):
@@ -45,10 +45,10 @@ class ApplyIn(BaseModel):
 class StepRatingsIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    HS: int = Field(ge=1, le=3)
-    MS: int = Field(ge=1, le=3)
-    TO: int = Field(ge=1, le=3)
-    MSW: int = Field(ge=1, le=3)
+    HS: RatingValue
+    MS: RatingValue
+    TO: RatingValue
+    MSW: RatingValue
 
 
 class SamplesIn(BaseModel):
