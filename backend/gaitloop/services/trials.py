@@ -21,6 +21,7 @@ from gaitloop.core.protocol import DEFAULT_STRATEGY, LIVE_STRATEGIES, READS_RATI
 from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS, SettingsError
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import (
+    AuditEntry,
     Condition,
     ModelVersion,
     Rating,
@@ -156,8 +157,8 @@ def start_trial(
     return trial
 
 
-def _trial(session: Session, trial_id: int, *, running: bool = True) -> Trial:
-    trial = session.get(Trial, trial_id)
+def _trial(session: Session, trial_id: int, *, running: bool = True, lock: bool = False) -> Trial:
+    trial = session.get(Trial, trial_id, with_for_update=lock)
     if trial is None:
         raise TrialError(404, "not_found", f"trial {trial_id} not found")
     if running and trial.state != "running":
@@ -196,10 +197,17 @@ def respond(
         raise TrialError(422, "invalid", "answer must be agree, disagree or unsure", "answer")
     if not client_id or len(client_id) > 64:
         raise TrialError(422, "invalid", "client_id must be 1–64 characters", "client_id")
-    trial = _trial(session, trial_id, running=False)
+    # The trial's row lock makes its answers one at a time (PostgreSQL: simultaneous retries
+    # would otherwise each see "not logged yet"; SQLite's writer queue already serialises them).
+    trial = _trial(session, trial_id, running=False, lock=True)
     step = step_by_index(session, trial.id, index)
-    if step.response_client_id == client_id:
-        return step, False  # a retry, also after the trial finished: nothing changes
+    if step.response_client_id == client_id or client_id in _earlier_answer_ids(session, step):
+        return step, False  # a retry, also after the trial finished or a newer answer: no change
+    other = session.scalar(select(TrialStep.index).where(
+        TrialStep.trial_id == trial.id, TrialStep.response_client_id == client_id))
+    if other is not None:
+        raise TrialError(409, "conflict", f"client_id {client_id!r} already answered step "
+                                          f"{other}; each answer needs its own", "client_id")
     if trial.state != "running":
         raise TrialError(409, "trial_finished",
                          f"trial {trial_id} is {trial.state}: its answers are final")
@@ -218,6 +226,14 @@ def respond(
                    {"step": index, "answer": answer, "reason": step.response_reason,
                     "by": getattr(actor, "username", str(actor))})
     return step, True
+
+
+def _earlier_answer_ids(session: Session, step: TrialStep) -> set[str]:
+    """The client_ids of answers to ``step`` that a later answer replaced (from the audit)."""
+    rows = session.scalars(select(AuditEntry.after).where(
+        AuditEntry.action == "trial.response", AuditEntry.entity == "trial_step",
+        AuditEntry.entity_id == str(step.id)))
+    return {a["client_id"] for a in rows if isinstance(a, dict) and a.get("client_id")}
 
 
 def apply_change(
