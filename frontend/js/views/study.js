@@ -3,7 +3,8 @@
 // ✓/✗/? answers per therapist and per setting, inter-rater agreement per phase; filters; replay
 // of another model version; downloads (data package zip, JSON, printable HTML report) and the
 // data package with signal files as an export job (POST /study/exports: progress bar over the
-// job's SSE, then a download link; recent exports listed).
+// job's SSE, then a download link; recent exports listed); importing a study collected elsewhere
+// (components/study-import.js).
 
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
@@ -11,6 +12,7 @@ import { fmtTime, strategyLabel } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
+import { studyImport } from "../components/study-import.js";
 
 const pct = (v) => (v === null || v === undefined ? "–" : `${Math.round(v)} %`);
 const num = (v, d = 1) => (v === null || v === undefined ? "–" : Number(v).toFixed(d));
@@ -73,7 +75,8 @@ export async function mount(root, ctx) {
   const modelSel = h("select", { id: "st-model", name: "model_id", "aria-label": "Model version to replay" });
   const replayBtn = h("button", { type: "button", "data-testid": "replay-run", onclick: () => busy(replayBtn, replay, "Replay failed") }, "Replay over logged trials");
 
-  root.append(h("section.card.stack", { "aria-labelledby": "study-title" },
+  const importer = studyImport();
+  root.append(h("div.stack", h("section.card.stack", { "aria-labelledby": "study-title" },
     h("h2", { id: "study-title" }, "Study: Table VII and agreement"),
     h("p.small.muted", "Computed by the server from the logged, finished trials (paper §VI): adaptations per trial until the therapist judged the gait physiological (APT), how often the sum of ratings improved or did not degrade after an adaptation, and the ✓ / ✗ / ? answers to the recommendations. Definitions: docs/research.md."),
     form, t7Box,
@@ -85,7 +88,7 @@ export async function mount(root, ctx) {
     exportProgress.el, exportError, exportReady, exportList,
     h("h3", "Replay another model version"),
     h("p.small.muted", "What the chosen version would have recommended at each logged step, how often that is the recommendation made then, split by the therapists' answers to it."),
-    h("div.row", field("Model", modelSel), replayBtn), replayBox));
+    h("div.row", field("Model", modelSel), replayBtn), replayBox), importer.el));
 
   /** The filter form as a request body (empty values left out). */
   function filterBody() {
@@ -201,9 +204,10 @@ export async function mount(root, ctx) {
       if (!ir.pooled) {
         clear(irBox, stateBlock("empty", "No condition rated by two or more therapists"));
       } else {
-        const ci = (v, c) => `${num(v, 2)} [${num(c[0], 2)}, ${num(c[1], 2)}]`;
+        // a value with its interval never breaks; the list of pairs wraps (an imported study adds raters)
+        const ci = (v, c) => `${num(v, 2)}\u00a0[${num(c[0], 2)},\u00a0${num(c[1], 2)}]`;
         const rows = [...Object.entries(ir.phases), ["All phases", ir.pooled]].map(([p, s]) => [p, s.n_units, ci(s.exact, s.exact_ci),
-          s.pairs.map((x) => `${x.raters.join("–")}: ${ci(x.kappa, x.kappa_ci)}`).join("; "), ci(s.alpha, s.alpha_ci)]);
+          s.pairs.map((x) => `${x.raters.join("–")}:\u00a0${ci(x.kappa, x.kappa_ci)}`).join("; "), ci(s.alpha, s.alpha_ci)]);
         clear(irBox, h("p.small.muted", `${ir.n_conditions} conditions rated by ≥ 2 of ${ir.raters.join(", ")}; 95 % bootstrap intervals over conditions. κ: Cohen's weighted kappa (linear) per pair; α: Krippendorff's alpha (ordinal), all raters.`),
           table("interrater", ["Phase", "Units", "Exact agreement", "Weighted κ", "α (ordinal)"], rows, { overallLast: true, label: "Inter-rater agreement" }));
       }
@@ -242,6 +246,7 @@ export async function mount(root, ctx) {
   loadExports();
   return () => {
     stream?.close();
+    importer.close();
     connectionBanner("export", false);
   };
 }
