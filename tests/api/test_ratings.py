@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import select
 
-from gaitloop.db.models import AuditEntry, Rating
+from gaitloop.db.models import AuditEntry, Condition, Rating
 from tests.api.conftest import API, IPG, new_session, new_subject
 
 
@@ -71,7 +71,7 @@ def test_correction_bumps_version_and_is_audited(client_as, condition_id, db_ses
     assert entries[1].after["version"] == 2 and entries[1].actor == t.principal.username
 
 
-def test_blinding_until_all_four_phases(client_as, condition_id) -> None:  # type: ignore[no-untyped-def]
+def test_blinding_until_the_session_is_closed(client_as, condition_id, db_session_factory) -> None:  # type: ignore[no-untyped-def]
     a, b = client_as("therapist"), client_as("therapist")
     url = f"{API}/conditions/{condition_id}/ratings"
     a.post(url, json={"ratings": ALL4})
@@ -82,11 +82,19 @@ def test_blinding_until_all_four_phases(client_as, condition_id) -> None:  # typ
     assert view["blinded"] and not view["complete"] and len(view["mine"]) == 3
     b.post(url, json={"phase": "MSW", "value": 2})
     view = b.get(url).json()
-    assert not view["blinded"] and view["complete"]
+    # all four rated, but the session is open: a's ratings stay hidden, so b cannot "correct"
+    # towards them
+    assert view["blinded"] and view["complete"] and view["others"] is None
+    assert a.get(url).json()["blinded"]
+    with db_session_factory() as db:
+        session_id = db.get(Condition, condition_id).session_id
+    assert a.patch(f"{API}/sessions/{session_id}", json={"status": "finished"}).status_code == 200
+    view = b.get(url).json()
+    assert not view["blinded"]
     assert {(r["rater"], r["phase"], r["value"]) for r in view["others"]} == {
         (a.principal.username, p, v) for p, v in ALL4.items()}
-    # a completed first, so a sees b's ratings too
     assert len(a.get(url).json()["others"]) == 4
+    assert b.post(url, json={"phase": "MSW", "value": 3}).status_code == 409  # closed: final
 
 
 def test_researchers_see_everything_but_cannot_rate(client_as, condition_id) -> None:  # type: ignore[no-untyped-def]

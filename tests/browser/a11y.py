@@ -36,7 +36,9 @@ EXCLUDE = [
 
 def _inject(page) -> None:  # type: ignore[no-untyped-def]
     if not page.evaluate("typeof window.axe === 'object'"):
-        page.add_script_tag(content=AXE.read_text(encoding="utf-8"))
+        # evaluated through the DevTools protocol, which the app's Content-Security-Policy
+        # (script-src 'self') does not govern; an injected <script> tag would be blocked
+        page.evaluate("(source) => { (0, eval)(source); }", AXE.read_text(encoding="utf-8"))
 
 
 def violations(page) -> list[dict]:  # type: ignore[no-untyped-def]

@@ -3,8 +3,10 @@
 * A second rating of the same phase by the same rater is a **correction**: the value is
   overwritten, ``version`` increases by one, and the audit trail keeps before → after. Posting
   the value a rating already has changes nothing (no new version).
-* **Blinding**: a rater sees the other raters' ratings of a condition only once they have rated
-  all four phases of it themselves; researchers see everything.
+* **Blinding**: a rater sees the other raters' ratings of a condition only once its session is
+  closed (finished or aborted), when no rating can change any more; researchers see everything.
+  (Showing them once the rater had rated all four phases let a rater "correct" their own ratings
+  to match the others'.)
 """
 
 from __future__ import annotations
@@ -149,6 +151,8 @@ def rate(db: Session, actor: Actor, condition_id: int,
 
 def ratings_view(db: Session, actor: Actor, condition_id: int, see_all: bool) -> RatingsView:
     """The caller's own ratings and, unless blinded, everyone else's (with rater names)."""
+    status = db.scalar(select(StudySession.status).join(
+        Condition, Condition.session_id == StudySession.id).where(Condition.id == condition_id))
     rows = db.execute(
         select(Rating, User.username).join(User, User.id == Rating.rater_id)
         .where(Rating.condition_id == condition_id).order_by(Rating.rater_id, Rating.id)
@@ -158,7 +162,8 @@ def ratings_view(db: Session, actor: Actor, condition_id: int, see_all: bool) ->
     mine.sort(key=lambda r: order[r.phase])
     complete = {r.phase for r in mine} >= set(PHASE_CODES)
     others = [(r, name) for r, name in rows if r.rater_id != actor.user_id]
-    return RatingsView(mine=mine, others=others if (complete or see_all) else None,
+    closed = status is not None and status != "open"
+    return RatingsView(mine=mine, others=others if (closed or see_all) else None,
                        complete=complete)
 
 
