@@ -283,3 +283,68 @@ def test_the_secret_key_must_be_long(tmp_path) -> None:
         run_server(AppSettings(secret_key="s3cret", data_dir=tmp_path))
     key = "k" * 32
     assert AppSettings(secret_key=key, data_dir=tmp_path).require_secret_key() == key
+
+
+# ---------------------------------------------------------------------------------------------
+# Item 11: NUL characters, non-finite settings confirmed by a device
+
+NUL = "S-\u0000-1"
+
+
+def test_nul_characters_in_text_are_422_and_store_nothing(client_as, anon) -> None:
+    t = client_as("therapist")
+    res = t.post(f"{API}/subjects", json={"code": NUL, "height_cm": 175, "weight_kg": 70,
+                                          "age_years": 40, "sex": "female"})
+    assert res.status_code == 422 and "NUL" in res.json()["error"]["message"], res.text
+    assert t.get(f"{API}/subjects").json() == []
+    subject = new_subject(t)
+    for body in ({"code": NUL}, {"sex": "x\u0000"}):
+        assert t.patch(f"{API}/subjects/{subject['id']}", json=body).status_code == 422
+    session = new_session(t, subject["id"])
+    res = t.patch(f"{API}/sessions/{session['id']}", json={"hardware_notes": "belt\u0000 loose"})
+    assert res.status_code == 422, res.text
+    res = t.post(f"{API}/sessions/{session['id']}/conditions",
+                 json={"settings": IPG, "label": "\u0000"})
+    assert res.status_code == 422, res.text
+    assert t.get(f"{API}/sessions/{session['id']}").json()["hardware_notes"] == ""
+    res = anon.post(f"{API}/auth/login", json={"username": "a\u0000b", "password": "x" * 12})
+    assert res.status_code == 422, res.text
+    assert t.get(f"{API}/sessions", params={"subject": "S\x00"}).status_code == 422
+    # an escaped backslash before "u0000" is text, not a NUL
+    res = t.patch(f"{API}/sessions/{session['id']}", json={"hardware_notes": "C:\\u0000"})
+    assert res.status_code == 200 and res.json()["hardware_notes"] == "C:\\u0000"
+
+
+@pytest.fixture
+def external_trial(client_as, db_session_factory) -> tuple[object, int]:
+    from fastapi.testclient import TestClient
+
+    from gaitloop.db.models import ModelVersion
+    from gaitloop.viz.demo import demo_model
+
+    model, _ = demo_model()
+    with db_session_factory() as db:
+        db.add(ModelVersion(version=901, status="ready", active=True,
+                            parameters=model.to_dict(), hyperparameters=model.hyper.to_dict()))
+        db.commit()
+    clin = client_as("clinician")
+    subject = new_subject(clin)
+    res = clin.post(f"{API}/trials", json={"subject_id": subject["id"], "device": "external",
+                                           "initial_settings": IPG})
+    assert res.status_code == 201, res.text
+    token = client_as("admin").post(f"{API}/service-tokens", json={"name": "rig-1"}).json()
+    device = TestClient(clin.app, headers={"Authorization": f"Bearer {token['token']}"})
+    return device, int(res.json()["id"])
+
+
+@pytest.mark.parametrize("bad", ["NaN", "Infinity", "-Infinity", "1e999"])
+def test_a_device_cannot_confirm_a_non_finite_setting(external_trial, bad: str) -> None:
+    import json
+
+    device, tid = external_trial
+    body = json.dumps({"settings": {**IPG, "knee_rom": 0.0}}).replace("0.0", bad, 1)
+    assert bad in body
+    res = device.post(f"{API}/devices/{tid}/settings", content=body,
+                      headers={"content-type": "application/json"})
+    assert res.status_code == 422, res.text
+    assert res.json()["error"]["field"] == "settings.knee_rom"

@@ -12,7 +12,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.types import ASGIApp
 
 from gaitloop import __version__
-from gaitloop.api.deps import ids_in_range
+from gaitloop.api.deps import check_request
 from gaitloop.api.errors import install_error_handlers
 from gaitloop.api.routes import auth as auth_routes
 from gaitloop.api.routes import (
@@ -72,7 +72,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         docs_url=None,  # install_docs: Swagger UI from local assets, no CDN
         redoc_url=None,  # ReDoc would load from a CDN
         openapi_url=f"{API_PREFIX}/openapi.json",
-        dependencies=[Depends(ids_in_range)],  # ids beyond the Integer columns: 404, not 500
+        dependencies=[Depends(check_request)],  # huge ids, NUL characters: 404/422, not 500
     )
     app.state.settings = settings
     app.state.bus = None

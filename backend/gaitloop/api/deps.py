@@ -9,6 +9,7 @@ short transaction of its own: :func:`write_session`.
 
 from __future__ import annotations
 
+import re
 import types
 from collections.abc import AsyncIterator, Callable, Iterator
 from contextlib import contextmanager
@@ -23,9 +24,9 @@ from gaitloop.db.engine import mark_read_only, read_only
 
 __all__ = [
     "begin_request_session",
+    "check_request",
     "get_db",
     "identity_session",
-    "ids_in_range",
     "reads_only",
     "session_reads_only",
     "write_session",
@@ -67,14 +68,27 @@ def _too_big(text: str | None) -> bool:
         return False  # not a number: the route's own validation answers 422
 
 
-async def ids_in_range(request: Request) -> None:
-    """An app-wide dependency: an integer path parameter beyond :data:`MAX_ID` names no row
-    (404, like any id that does not exist); an integer query parameter beyond it is a 422.
+#: a JSON string escape of NUL that is not itself an escaped backslash followed by ``u0000``
+_JSON_NUL = re.compile(rb"(?<!\\)(?:\\\\)*\\u0000")
+_NUL_MESSAGE = "text must not contain NUL characters (U+0000)"
 
-    Ids are ``Integer`` columns (32-bit on PostgreSQL, 64-bit on SQLite); without this, such an
-    id reached the database, which refused to compare it: a 500. ``async`` so that it runs on
-    the event loop, not in the worker-thread pool.
-    """
+
+async def _refuse_nul(request: Request) -> None:
+    """422 for a NUL character in a path or query parameter or in the strings of a route's JSON
+    body model: no text column stores one (PostgreSQL refuses it, a 500 before; SQLite kept
+    it)."""
+    for name, value in [*request.path_params.items(), *request.query_params.multi_items()]:
+        if "\x00" in str(value):
+            raise APIError(422, "invalid", f"{name}: {_NUL_MESSAGE}", name)
+    if (getattr(request.scope.get("route"), "body_field", None) is None
+            or "json" not in request.headers.get("content-type", "")):
+        return  # a route that reads its body itself (an upload) bounds and parses it itself
+    body = await request.body()  # already read by FastAPI for the route's body model
+    if b"\\u0000" in body and _JSON_NUL.search(body):  # the first test is a fast byte scan
+        raise APIError(422, "invalid", f"the JSON body: {_NUL_MESSAGE}")
+
+
+def _refuse_huge_ids(request: Request) -> None:
     route = request.scope.get("route")
     if getattr(route, "dependant", None) is None:
         return
@@ -88,6 +102,21 @@ async def ids_in_range(request: Request) -> None:
         if _too_big(request.query_params.get(name)):
             raise APIError(422, "invalid", f"{name}: must be between {-MAX_ID} and {MAX_ID}",
                            name)
+
+
+async def check_request(request: Request) -> None:
+    """An app-wide dependency, run before each route's own: what no route can store.
+
+    * an integer path parameter beyond :data:`MAX_ID` names no row: 404 (like any id that does
+      not exist); an integer query parameter beyond it is a 422. Ids are ``Integer`` columns
+      (32-bit on PostgreSQL, 64-bit on SQLite); such an id reached the database, which refused
+      to compare it: a 500;
+    * a NUL character in a path or query parameter or in a JSON body: 422.
+
+    ``async`` so that it runs on the event loop, not in the worker-thread pool.
+    """
+    _refuse_huge_ids(request)
+    await _refuse_nul(request)
 
 
 def reads_only(endpoint: F) -> F:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat
 
 from gaitloop.api.schemas.common import LiveStrategy, RatingValue, RowId
 
@@ -63,4 +63,5 @@ class SamplesIn(BaseModel):
 class DeviceSettingsIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    settings: dict[str, float] = Field(description="settings now in effect on the robot")
+    settings: dict[str, FiniteFloat] = Field(
+        description="settings now in effect on the robot (finite numbers: NaN and ±inf are 422)")
