@@ -6,7 +6,9 @@ The job (:func:`run_export_job`, in a job worker) builds exactly what ``GET /stu
 builds — :func:`gaitloop.services.exports.collect` and
 :func:`~gaitloop.services.exports.write_zip` in one read transaction — into a local temporary
 file (one recording's samples in memory at a time, not the whole zip), then copies it into the
-database (:mod:`.export_store`). A failing job stores nothing downloadable.
+database (:mod:`.export_store`). A failing job stores nothing downloadable, also when its
+worker was killed: :func:`on_export_failed` (this kind's failure clean-up, run by whoever
+notices the failure) removes whatever chunks it left.
 """
 
 from __future__ import annotations
@@ -23,11 +25,11 @@ from gaitloop.db.engine import read_only
 from gaitloop.db.models import Job, StudyExport, User
 from gaitloop.services import exports, jobs
 from gaitloop.services.auth import aware
-from gaitloop.services.export_store import TTL, purge, store_file
+from gaitloop.services.export_store import TTL, discard, purge, store_file
 from gaitloop.services.study import StudyFilter, parse_filter
 
 __all__ = ["KIND", "create_export", "export_state", "export_status", "filter_from_dict",
-           "list_exports", "run_export_job"]
+           "list_exports", "on_export_failed", "run_export_job"]
 
 KIND = "study_export"
 _MEDIA = {"zip": "application/zip", "json": "application/json"}
@@ -87,6 +89,14 @@ def run_export_job(factory: sessionmaker[Session], job: Job, progress) -> dict[s
             "sha256": stored.sha256, "size_bytes": stored.size_bytes,
             "n_signals": len(names) if signals else None,
             "download": f"/api/v1/study/exports/{export_id}/download"}
+
+
+def on_export_failed(factory: sessionmaker[Session], job: Job) -> None:
+    """The failure clean-up of ``study_export`` jobs (:data:`gaitloop.services.jobs.JOB_ON_FAILURE`):
+    the export keeps no chunks and no checksum, so nothing of it is downloadable."""
+    export_id = job.params.get("export_id")
+    if export_id is not None:
+        discard(factory, int(export_id))
 
 
 def export_status(row: StudyExport, job: Job | None, now: datetime | None = None) -> str:

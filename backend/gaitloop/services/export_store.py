@@ -5,7 +5,9 @@ A file is copied in from a local temporary file in write transactions of at most
 live trials would feel), and the export row gets its SHA-256, size and chunk count in the
 transaction of the last batch: an export is downloadable only once all of it is stored. A copy
 that fails removes the chunks it wrote (:func:`discard`); chunks of an export that never became
-ready (a worker killed mid-copy) are removed by :func:`purge` once the export expires.
+ready are removed when the stalled-job sweep fails the job of a worker killed mid-copy
+(:func:`gaitloop.services.export_jobs.on_export_failed`), and by :func:`purge` once the export
+expires in any case.
 """
 
 from __future__ import annotations
@@ -75,9 +77,12 @@ def store_file(factory: sessionmaker[Session], export_id: int, source: BinaryIO,
 
 
 def discard(factory: sessionmaker[Session], export_id: int) -> None:
-    """Remove every chunk of an export (its row stays, without a checksum: not downloadable)."""
+    """Remove every chunk of an export; its row stays, without a checksum: not downloadable
+    (also when its file had been stored completely but its job then failed)."""
     with factory.begin() as session:
         session.execute(delete(StudyExportChunk).where(StudyExportChunk.export_id == export_id))
+        session.execute(update(StudyExport).where(StudyExport.id == export_id).values(
+            sha256=None, size_bytes=None, n_chunks=0, ready_at=None))
 
 
 def iter_chunks(factory: sessionmaker[Session], export_id: int, n_chunks: int) -> Iterator[bytes]:

@@ -77,3 +77,5 @@ class Job(Base):
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    worker: Mapped[str | None] = mapped_column(
+        String(128), doc="the process running it, host:pid:start (see jobs.worker_identity)")
