@@ -43,3 +43,21 @@ def test_a_running_trial_owns_its_session(client_as, db_session_factory) -> None
         assert db.scalar(select(func.count()).select_from(Condition)
                          .where(Condition.session_id == session_id)) == before
         assert db.get(Trial, trial_id).state == "running"
+
+
+def test_a_trial_step_has_one_rater(client_as, db_session_factory) -> None:  # type: ignore[no-untyped-def]
+    """A second person's ratings of a rated step are refused, so the step's sum (visible to all
+    who watch the trial) never shows one rater's marks to another (issue 22, item 5)."""
+    first, second = client_as("clinician"), client_as("clinician")
+    subject = new_subject(first)
+    model_id = _model(db_session_factory, None, 904)
+    trial_id = first.post(f"{API}/trials", json={
+        "subject_id": subject["id"], "device": "external", "initial_settings": SETTINGS,
+        "model_id": model_id, "strategy": "paper"}).json()["id"]
+    url = f"{API}/trials/{trial_id}/steps/0/ratings"
+    marks = {"HS": 3, "MS": 2, "TO": 2, "MSW": 3}
+    assert first.post(url, json=marks).status_code in (200, 201)
+    refused = second.post(url, json=marks)
+    assert refused.status_code == 409, refused.text
+    assert "one rater" in refused.json()["error"]["message"]
+    assert first.post(url, json={**marks, "HS": 2}).status_code in (200, 201)

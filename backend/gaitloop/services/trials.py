@@ -29,6 +29,7 @@ from gaitloop.db.models import (
     Subject,
     Trial,
     TrialStep,
+    User,
 )
 from gaitloop.services import audit, events
 from gaitloop.services.recommenders import load_model
@@ -300,6 +301,7 @@ def rate_step(
     session: Session, actor: Any, trial_id: int, index: int, ratings: dict[str, int]
 ) -> TrialStep:
     """Store the four phase ratings (1–3) of a step's condition by the caller; sets ratings_sum.
+    The first person to rate a step is its rater; another one gets 409.
 
     Only while the trial runs: finishing writes the trial's outcome from the steps' sums, and a
     later rating would change a step's sum behind it (409 ``trial_finished``)."""
@@ -314,6 +316,13 @@ def rate_step(
     user_id = getattr(actor, "user_id", None)
     if user_id is None:
         raise TrialError(403, "forbidden", "ratings need a signed-in rater")
+    # One rater per step: the strategy reads one set of ratings, and the step's sum (shown to
+    # everyone watching the trial) must not reveal one rater's marks to another.
+    other = session.scalar(select(User.username).join(Rating, Rating.rater_id == User.id).where(
+        Rating.condition_id == step.condition_id, Rating.rater_id != user_id).limit(1))
+    if other is not None:
+        raise TrialError(409, "conflict", f"step {index} is rated by {other}; a trial step has "
+                                          "one rater", "ratings")
     before = {}
     for phase, value in ratings.items():
         row = session.scalar(select(Rating).where(
