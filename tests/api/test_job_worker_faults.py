@@ -273,3 +273,78 @@ def test_an_export_whose_worker_died_mid_store_keeps_no_file(
         assert row.sha256 is None and row.ready_at is None
         assert db.scalar(select(func.count()).select_from(StudyExportChunk).where(
             StudyExportChunk.export_id == export_id)) == 0
+
+
+# --- PostgreSQL: procrastinate's stalled jobs ----------------------------------------------------
+
+@pytest.fixture
+def pg_queue_url(migrated_engine, postgres_server_url: str | None) -> Iterator[str]:  # type: ignore[no-untyped-def]
+    """The migrated PostgreSQL test database (the job queue's tables included), for a test that
+    commits for real (procrastinate uses connections of its own, outside the rolled-back test
+    transaction); it removes what it wrote."""
+    if postgres_server_url is None or migrated_engine.dialect.name != "postgresql":
+        pytest.skip("needs PostgreSQL")
+    yield postgres_server_url
+
+
+def _remove_jobs(factory: sessionmaker[Session], ids: list[int]) -> None:
+    from sqlalchemy import delete, text
+
+    from gaitloop.db.models import Event
+    from gaitloop.services import events
+
+    with factory.begin() as db:
+        db.execute(text("DELETE FROM procrastinate_jobs WHERE task_name = :t"
+                        " AND (args->>'job_id')::int = ANY(:ids)"),
+                   {"t": "gaitloop:gaitloop.run_job", "ids": ids})
+        db.execute(delete(Event).where(Event.stream.in_([events.job_stream(i) for i in ids])))
+        db.execute(delete(Job).where(Job.id.in_(ids)))
+
+
+def test_procrastinate_stalled_jobs_are_failed_retried_or_deferred_again(pg_queue_url: str) -> None:
+    import asyncio
+    from datetime import timedelta
+
+    from gaitloop.db.base import utcnow
+    from gaitloop.services import job_queue
+
+    engine = make_engine(pg_queue_url)
+    factory = make_session_factory(engine)
+    long_ago = utcnow() - timedelta(seconds=job_queue.ORPHAN_GRACE_S + 60)
+    with factory.begin() as db:
+        running = _row(db, "running", "another-host:4242:99")  # its worker stalled
+        fetched = _row(db, "queued", None)  # its worker stalled before starting it
+        orphan = _row(db, "queued", None)  # its defer was lost
+        fresh = _row(db, "queued", None)  # still queued in procrastinate: left alone
+        db.get(Job, orphan).created_at = db.get(Job, fresh).created_at = long_ago
+    ids = [running, fetched, orphan, fresh]
+    app = job_queue.make_app(pg_queue_url)
+    task = app.configure_task(job_queue.RUN_TASK, queue=job_queue.QUEUE)
+
+    async def scenario() -> tuple[job_queue.Recovered, dict[int, list[str]]]:
+        async with app.open_async():
+            q = {i: await task.defer_async(job_id=i) for i in (running, fetched, fresh)}
+            # a worker took two jobs and was pruned (no heartbeat): doing, without a worker
+            await app.connector.execute_query_async(
+                "UPDATE procrastinate_jobs SET status = 'doing' WHERE id = ANY(%(ids)s)",
+                ids=[q[running], q[fetched]])
+            done = await job_queue.recover_stalled(app, pg_queue_url)
+            states: dict[int, list[str]] = {}
+            for j in await app.job_manager.list_jobs_async(task=job_queue.RUN_TASK):
+                if j.task_kwargs.get("job_id") in ids:  # the database may hold other tests' jobs
+                    states.setdefault(int(j.task_kwargs["job_id"]), []).append(j.status)
+            return done, states
+
+    try:
+        done, states = asyncio.run(scenario())
+        mine = [[i for i in found if i in ids] for found in (done.failed, done.retried,
+                                                              done.deferred)]
+        assert mine == [[running], [fetched], [orphan]]
+        assert states == {running: ["failed"], fetched: ["todo"], fresh: ["todo"],
+                          orphan: ["todo"]}
+        row = _job(factory, running)
+        assert (row.status, row.error) == ("failed", jobs.STALLED_ERROR)
+        assert {_job(factory, i).status for i in (fetched, orphan, fresh)} == {"queued"}
+    finally:
+        _remove_jobs(factory, ids)
+        engine.dispose()

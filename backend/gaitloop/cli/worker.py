@@ -15,7 +15,9 @@ def register(app: typer.Typer) -> None:
         """Take jobs (training, evaluation) from the queue; run as many as you like, anywhere.
 
         Needs GAITLOOP_DATABASE_URL on PostgreSQL; the app must run with
-        GAITLOOP_JOB_QUEUE=procrastinate so that it defers jobs here.
+        GAITLOOP_JOB_QUEUE=procrastinate so that it defers jobs here. Every minute one of the
+        workers also settles the jobs of workers that stopped sending heartbeats (failed if they
+        were running, retried if not yet started) and defers queued jobs the queue lost.
         """
         import logging
         import os
