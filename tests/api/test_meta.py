@@ -20,7 +20,10 @@ def test_meta_lists_settings_phases_ratings_and_scenarios(api_app) -> None:  # t
     assert [s["key"] for s in body["settings"]] == list(SETTING_KEYS)
     knee = body["settings"][2]
     assert knee == {"key": "knee_rom", "label": "Knee ROM", "unit": "deg", "step": 3.0,
-                    "lo": 32.0, "hi": 77.0, "decimals": 0, "symbol": "s3"}
+                    "lo": 32.0, "hi": 77.0, "decimals": 0, "resolution": 3.0,
+                    "input_step": 3.0, "symbol": "s3"}
+    bws = body["settings"][6]
+    assert (bws["step"], bws["resolution"], bws["input_step"]) == (5.0, 0.1, 1.0)
     assert [f["key"] for f in body["fixed_settings"]] == ["guidance_force", "pelvic"]
     assert body["fixed_settings"][0]["default"] == 100.0
     assert [p["code"] for p in body["phases"]] == ["HS", "MS", "TO", "MSW"]

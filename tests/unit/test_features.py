@@ -52,7 +52,7 @@ def test_partial_cycles_are_dropped() -> None:
     ends = np.zeros(gi.size, dtype=bool)
     ends[:80] = True  # right leg's partial first cycle (GI 60 → 99.5), boundary at sample 80
     ends[2080:] = True  # partial last cycle after the last boundary
-    chans["hip_angle_right"] = np.where(ends, 5.0, chans["hip_angle_right"])
+    chans["hip_angle_right"] = np.where(ends, 3.0, chans["hip_angle_right"])
     changed = extract_features(Recording(RATE, chans), skip_s=0.0).per_leg
     np.testing.assert_allclose(changed[1], base[1])
 

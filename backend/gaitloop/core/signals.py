@@ -22,6 +22,7 @@ absent, time is i / sample_rate. An optional ``gait_index_left`` overrides the l
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -65,6 +66,13 @@ for _s in SIDES:
         CHANNEL_UNITS[channel_name(_j, "torque", _s)] = "N·m"
         CHANNEL_UNITS[channel_name(_j, "power", _s)] = "W"
 KNOWN_CHANNELS: frozenset[str] = frozenset(CHANNEL_UNITS)
+
+# Plausible magnitude of each joint signal (SI units). Generous: the Lokomat's largest settings
+# move the hip by ±59/2 + 10 deg and the knee by up to 85 deg, and joint moments and powers in
+# walking stay below ~150 N·m and ~500 W (Winter, Biomechanics and Motor Control of Human
+# Movement, 4th ed., 2009, ch. 5); a value beyond these is a unit or scaling error, e.g. degrees
+# labelled rad (57.3 for 1 rad) or N·mm labelled N·m.
+PLAUSIBLE_LIMITS: dict[str, float] = {"angle": math.pi, "torque": 1000.0, "power": 10000.0}
 
 
 class RecordingError(ValueError):
@@ -126,7 +134,8 @@ class Recording:
         """Check every rule below and return a recording with power channels completed.
 
         Rules: sample rate ≥ 100 Hz; all required channels present; no unknown channels; every
-        channel as long as time; all values finite; time starting at 0 and strictly increasing
+        channel as long as time; all values finite; joint angles, torques and powers within
+        :data:`PLAUSIBLE_LIMITS`; time starting at 0 and strictly increasing
         at the stated rate (±1 %); gait index within [0, 100] and a sawtooth (rises within a
         stride, falls by more than half a period only at stride boundaries).
 
@@ -160,6 +169,7 @@ class Recording:
                     channel=name,
                     index=int(bad[0]),
                 )
+        self._check_plausible()
         self._check_time()
         for gi_name in ("gait_index", "gait_index_left"):
             if gi_name in self.channels:
@@ -173,6 +183,22 @@ class Recording:
                     omega = np.gradient(chans[channel_name(joint, "angle", side)], dt)
                     chans[p] = chans[channel_name(joint, "torque", side)] * omega
         return Recording(self.sample_rate, chans, self.time)
+
+    def _check_plausible(self) -> None:
+        for name, values in self.channels.items():
+            signal = name.split("_")[1] if name.count("_") == 2 else None
+            limit = PLAUSIBLE_LIMITS.get(signal or "")
+            if limit is None:
+                continue
+            bad = np.flatnonzero(np.abs(values) > limit)
+            if bad.size:
+                i = int(bad[0])
+                unit = CHANNEL_UNITS[name]
+                hint = (" (a file in degrees must declare them: a [deg] unit)" if signal == "angle"
+                        else " (check the unit: N·mm or mW must be declared)")
+                raise RecordingError(
+                    f"channel {name} is {values[i]:g} {unit} at sample {i}, beyond the "
+                    f"plausible ±{limit:g} {unit} of a joint {signal}{hint}", channel=name, index=i)
 
     def _check_time(self) -> None:
         t = self.time
