@@ -11,6 +11,7 @@ import uuid
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("gaitloop.api")
@@ -82,6 +83,15 @@ def install_error_handlers(app: FastAPI) -> None:
             return JSONResponse(error_body("bad_request", "the JSON document is nested too "
                                            "deeply; nothing was changed"), status_code=400)
         return await _unexpected(req, exc)
+
+    @app.exception_handler(IntegrityError)
+    async def _conflict(_req: Request, exc: IntegrityError) -> JSONResponse:
+        # A uniqueness or foreign-key rule the service's own check could not see: a concurrent
+        # request wrote first (PostgreSQL runs such requests truly in parallel).
+        log.info("integrity conflict: %s", exc.orig)
+        return JSONResponse(error_body(
+            "conflict", "another request changed the same data at the same moment; nothing was "
+            "changed: reload and try again"), status_code=409)
 
     @app.exception_handler(Exception)
     async def _unexpected(_req: Request, exc: Exception) -> JSONResponse:
