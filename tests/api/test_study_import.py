@@ -266,3 +266,17 @@ def test_a_gaitloop_data_package_is_a_valid_manifest(tmp_path: Path) -> None:
         for phase, feats in a[2]["mean"].items():
             assert b[2]["mean"][phase] == pytest.approx(feats, rel=1e-6)
     assert cli("import", "study", "--manifest", str(pkg), "--database", target_url)["unchanged"]
+
+
+def test_an_import_whose_job_fails_is_failed_and_drops_its_upload(client_as, runner, db_session_factory, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The job's failure clean-up (also run when its worker dies) marks the import failed."""
+    researcher = client_as("researcher")
+    data = zip_folder(two_subject_study(tmp_path / "study").parent)
+    res = researcher.post(f"{API}/study/imports", content=data,
+                          headers={"Content-Type": "application/zip"})
+    with db_session_factory.begin() as db:  # the stored upload vanished: the job cannot run
+        db.get(StudyImport, res.json()["id"]).upload = None
+    runner.run()
+    state = _state(researcher, res.json()["id"])
+    assert state["status"] == "failed" and state["job"]["status"] == "failed"
+    assert "no stored upload" in state["job"]["error"]

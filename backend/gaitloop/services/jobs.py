@@ -78,6 +78,7 @@ JOB_ON_FAILURE: dict[str, str] = {
     # kind → "module:function(factory, job)": undoes a failed job's partial work, whether the
     # job raised or its worker died (then it runs in whichever process noticed)
     "study_export": "gaitloop.services.export_jobs:on_export_failed",
+    "study_import": "gaitloop.services.study_import_jobs:on_import_failed",
 }
 
 

@@ -22,7 +22,8 @@ from gaitloop.services.audit import NamedActor
 from gaitloop.services.study_import import StudyImportError, check_import, write_import
 from gaitloop.services.study_sources import source_from_zip
 
-__all__ = ["KIND", "create_import", "import_state", "list_imports", "run_import_job"]
+__all__ = ["KIND", "create_import", "import_state", "list_imports", "on_import_failed",
+           "run_import_job"]
 
 KIND = "study_import"
 
@@ -66,14 +67,19 @@ def run_import_job(factory: sessionmaker[Session], job: Job, progress) -> dict[s
             row.status, row.upload, row.finished_at = "refused", None, utcnow()
             row.problems = [p.to_json() for p in exc.problems]
         return {"import_id": import_id, "status": "refused", "problems": len(exc.problems)}
-    except Exception:
-        with factory.begin() as db:
-            row = db.get(StudyImport, import_id)
-            if row is not None:
-                row.status, row.upload, row.finished_at = "failed", None, utcnow()
-        raise
     return {"import_id": import_id, "status": "unchanged" if summary.unchanged else "imported",
             **summary.to_json()}
+
+
+def on_import_failed(factory: sessionmaker[Session], job: Job) -> None:
+    """The failure clean-up of ``study_import`` jobs (:data:`gaitloop.services.jobs.JOB_ON_FAILURE`),
+    also when the worker died: the import is ``failed`` and its upload dropped (its write
+    transaction, if it had begun, rolled back with the worker)."""
+    import_id = job.params.get("import_id")
+    with factory.begin() as db:
+        row = db.get(StudyImport, int(import_id)) if import_id is not None else None
+        if row is not None and row.status in ("queued", "running"):
+            row.status, row.upload, row.finished_at = "failed", None, utcnow()
 
 
 def import_state(row: StudyImport, job: Job | None) -> dict[str, Any]:
