@@ -140,3 +140,20 @@ def test_device_maps_roles_and_delete(client_as, researcher, therapist, db_sessi
     with db_session_factory() as db:
         audit = db.scalar(select(AuditEntry).where(AuditEntry.action == "channel_map.delete"))
         assert audit.before["name"] == "lokomat-2" and audit.before["device_id"] == token["id"]
+
+
+def test_a_devices_own_map_applies_to_its_uploads(client_as, api_app, researcher, therapist, db_session_factory) -> None:  # type: ignore[no-untyped-def]
+    """A robot adapter's recordings in its own column names go in without naming the map;
+    another uploader's file with those names is refused, naming the column."""
+    from fastapi.testclient import TestClient
+
+    admin = client_as("admin")
+    token = admin.post(f"{API}/service-tokens", json={"name": "lokomat-3"}).json()
+    assert admin.post(f"{API}/channel-maps", json={
+        "name": "lokomat-3 columns", "scope": "device", "device_id": token["id"],
+        "mapping": RIG}).status_code == 201
+    device = TestClient(api_app, headers={"Authorization": f"Bearer {token['token']}"})
+    res = _upload(device, _condition(therapist), _rig_file())
+    assert res.status_code == 201, res.text
+    refused = _upload(therapist, _condition(therapist), _rig_file())
+    assert refused.status_code == 422 and refused.json()["error"]["field"] == "zeit"

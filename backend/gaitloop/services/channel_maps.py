@@ -25,6 +25,7 @@ __all__ = [
     "ChannelMapError",
     "ChannelMapNotFound",
     "channel_map_by_name",
+    "device_map_name",
     "create_channel_map",
     "delete_channel_map",
     "list_channel_maps",
@@ -69,6 +70,16 @@ def channel_map_by_name(db: Session, name: str) -> dict[str, str]:
     if row is None:
         raise ChannelMapNotFound(f"channel_map_name: no saved channel map named {name!r}")
     return dict(row.mapping)
+
+
+def device_map_name(db: Session, device_id: int | None) -> str | None:
+    """The name of the device's own saved map, used for its uploads that name none; None when it
+    has none, or several (then each upload must name one)."""
+    if device_id is None:
+        return None
+    names = list(db.scalars(select(ChannelMap.name).where(ChannelMap.scope == "device",
+                                                          ChannelMap.device_id == device_id)))
+    return names[0] if len(names) == 1 else None
 
 
 def merged_channel_map(

@@ -117,6 +117,8 @@ def upload(
     condition = get_condition_or_404(db, condition_id)
     fmt = _format(request, format)
     name = _file_name(request, filename, fmt)
+    if channel_map_name is None and principal.is_device:  # a device's own saved map applies
+        channel_map_name = channel_map_service.device_map_name(db, principal.token_id)
     try:
         mapping = channel_map_service.merged_channel_map(db, channel_map_name,
                                                          _channel_map(channel_map))
