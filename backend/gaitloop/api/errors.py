@@ -11,7 +11,7 @@ import uuid
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("gaitloop.api")
@@ -92,6 +92,16 @@ def install_error_handlers(app: FastAPI) -> None:
         return JSONResponse(error_body(
             "conflict", "another request changed the same data at the same moment; nothing was "
             "changed: reload and try again"), status_code=409)
+
+    @app.exception_handler(OperationalError)
+    async def _operational(req: Request, exc: OperationalError) -> JSONResponse:
+        text = str(exc.orig).lower()
+        if "disk is full" in text or "no space left" in text:
+            log.error("disk full: %s", exc.orig)
+            return JSONResponse(error_body(
+                "insufficient_storage", "the server's disk is full; nothing was saved: tell "
+                "the administrator"), status_code=507)
+        return await _unexpected(req, exc)
 
     @app.exception_handler(Exception)
     async def _unexpected(_req: Request, exc: Exception) -> JSONResponse:
