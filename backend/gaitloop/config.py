@@ -6,12 +6,13 @@ Nothing reads the environment at import time: call ``get_settings()`` where a va
 
 from __future__ import annotations
 
+import ipaddress
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, SecretStr, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, SecretStr, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 __all__ = ["MIN_SECRET_KEY_LENGTH", "AppSettings", "ConfigError", "get_settings"]
 
@@ -50,6 +51,11 @@ class AppSettings(BaseSettings):
     workers: int = Field(1, ge=1, description="uvicorn worker processes (PostgreSQL only if >1).")
     session_hours: float = Field(12.0, gt=0, description="Lifetime of a sign-in session.")
     cookie_secure: bool = Field(False, description="Mark cookies Secure (set behind HTTPS).")
+    trusted_proxies: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Addresses or networks (CIDR) of reverse proxies whose X-Forwarded-For is "
+        "believed, comma-separated; empty (the default): the header is never believed.",
+    )
     thread_pool: int = Field(
         100, ge=2, description="Worker threads for sync routes and SSE polls, per process."
     )
@@ -62,6 +68,22 @@ class AppSettings(BaseSettings):
     event_bus: Literal["auto", "inprocess", "postgres"] = Field(
         "auto", description="auto: LISTEN/NOTIFY on PostgreSQL, in-process on SQLite"
     )
+
+    @field_validator("trusted_proxies", mode="before")
+    @classmethod
+    def _parse_proxies(cls, value: object) -> object:
+        if isinstance(value, str):
+            value = [item.strip() for item in value.split(",") if item.strip()]
+        if isinstance(value, list | tuple):
+            for item in value:
+                try:
+                    ipaddress.ip_network(str(item), strict=False)
+                except ValueError:
+                    raise ConfigError(
+                        f"GAITLOOP_TRUSTED_PROXIES: {item!r} is not an IP address or network"
+                    ) from None
+            return [str(item) for item in value]
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> AppSettings:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import ipaddress
+from collections.abc import Sequence
+from functools import lru_cache
+
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
@@ -15,6 +19,40 @@ from gaitloop.db.models import AuthSession, User
 from gaitloop.services import auth as auth_service
 
 router = APIRouter(route_class=TransactionRoute, prefix="/auth", tags=["auth"])
+
+
+@lru_cache(maxsize=8)
+def _networks(trusted: tuple[str, ...]) -> tuple[ipaddress.IPv4Network | ipaddress.IPv6Network, ...]:
+    return tuple(ipaddress.ip_network(item, strict=False) for item in trusted)
+
+
+def _is_trusted(host: str, networks: Sequence[ipaddress.IPv4Network | ipaddress.IPv6Network]) -> bool:
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    return any(address in net for net in networks)
+
+
+def client_address(request: Request, trusted_proxies: Sequence[str]) -> str:
+    """The address the login limit counts: the connection's peer, unless that peer is one of
+    ``trusted_proxies`` (``GAITLOOP_TRUSTED_PROXIES``); then the nearest address in
+    ``X-Forwarded-For`` that is not itself a trusted proxy (read right to left, since each proxy
+    appends what it saw). With no trusted proxies (the default) the header is never believed, so a
+    client cannot pick a fresh address for every guess.
+    """
+    peer = request.client.host if request.client else "unknown"
+    networks = _networks(tuple(trusted_proxies))
+    if not networks or not _is_trusted(peer, networks):
+        return peer
+    hops = [hop.strip() for value in request.headers.getlist("x-forwarded-for")
+            for hop in value.split(",")]
+    for hop in reversed(hops):
+        if not hop:
+            continue
+        if not _is_trusted(hop, networks):
+            return hop
+    return peer  # no header, or every hop is a proxy of ours
 
 
 def _me(principal: Principal, db: Session) -> MeOut:
@@ -45,7 +83,7 @@ def login(body: LoginIn, request: Request, db: Session = Depends(get_db, scope="
     """
     settings = request.app.state.settings
     limits = getattr(request.app.state, "login_limits", auth_service.LoginLimits())
-    client_ip = request.client.host if request.client else "unknown"
+    client_ip = client_address(request, settings.trusted_proxies)
     try:
         result = auth_service.login(
             db, body.username, body.password, client_ip=client_ip,
