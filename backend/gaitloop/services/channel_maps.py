@@ -25,9 +25,9 @@ __all__ = [
     "ChannelMapError",
     "ChannelMapNotFound",
     "channel_map_by_name",
-    "device_map_name",
     "create_channel_map",
     "delete_channel_map",
+    "device_map_name",
     "list_channel_maps",
     "merged_channel_map",
 ]

@@ -80,6 +80,16 @@ def read_package(source: str | Path | bytes) -> tuple[dict[str, list[dict[str, A
     return tables, signals
 
 
+def _free_number(db: Session, code: str) -> int | None:
+    """The package's person code ``P07`` as this database's person number 7, if no account has
+    it yet (then the person keeps their code); else None (the next free number is assigned)."""
+    digits = code[1:] if code[:1] == "P" else ""
+    if not digits.isdigit():
+        return None
+    taken = db.scalar(select(User.id).where(User.person_number == int(digits)))
+    return None if taken is not None else int(digits)
+
+
 def _when(v: str | None) -> datetime | None:
     return datetime.fromisoformat(v) if v else None
 
@@ -100,7 +110,8 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
             name = f"{name}-imported"
         u = User(username=name, role=p["role"] or "therapist", active=False,
                  display_name=f"Imported {p['person']}",
-                 password_hash=hash_password(secrets.token_urlsafe(24)))
+                 password_hash=hash_password(secrets.token_urlsafe(24)),
+                 person_number=_free_number(db, p["person"]))
         db.add(u)
         db.flush()
         person[p["person"]] = u.id

@@ -144,11 +144,15 @@ def clean_json(v: Any) -> Any:
 
 def person_codes(session: Session) -> dict[int, str]:
     """user id → ``P01…``: every user who rated, responded to a recommendation or operated a
-    session, numbered in user-id order (stable across export → import → export)."""
+    session, by the code stored with the account (``User.person_code``: assigned once at
+    creation, so codes stay the same when someone new takes part, and across export → import →
+    export)."""
     ids: set[int] = set(session.scalars(select(Rating.rater_id).distinct()))
     ids |= {i for i in session.scalars(select(TrialStep.response_user_id).distinct()) if i}
     ids |= {i for i in session.scalars(select(StudySession.operator_id).distinct()) if i}
-    return {uid: f"P{n + 1:02d}" for n, uid in enumerate(sorted(ids))}
+    if not ids:
+        return {}
+    return {u.id: u.person_code for u in session.scalars(select(User).where(User.id.in_(ids)))}
 
 
 # --- Table VII and ✓/✗/? from logged trials ---------------------------------------------------

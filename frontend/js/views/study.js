@@ -195,7 +195,7 @@ export async function mount(root, ctx) {
     const head = ["", "✓ agree", "✗ disagree", "? unsure", "no answer"];
     const g = agr.all;
     clear(agrBox, Object.keys(g.by_setting).length
-      ? h("div.grid-2", table("agreement-therapist", ["Therapist", ...head.slice(1)], countRows(g.by_therapist), { label: "Answers per therapist" }),
+      ? h("div.grid-2", table("agreement-therapist", ["Answered by", ...head.slice(1)], countRows(g.by_therapist), { label: "Answers per person (pseudonymous code)" }),
         table("agreement-setting", ["Recommended setting", ...head.slice(1)], [...countRows(g.by_setting), ["Overall", g.overall.agree, g.overall.disagree, g.overall.unsure, g.overall.no_response]], { overallLast: true, label: "Answers per setting" }))
       : stateBlock("empty", "No recommendations answered yet"));
     clear(irBox, stateBlock("loading", "Computing inter-rater agreement (bootstrap)…"));

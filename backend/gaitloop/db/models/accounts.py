@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import Boolean, CheckConstraint, ForeignKey, Integer, String
+from sqlalchemy import Boolean, CheckConstraint, ForeignKey, Integer, String, event, func, select
 from sqlalchemy.orm import Mapped, mapped_column
 
 from gaitloop.db.base import Base, UTCDateTime, utcnow
@@ -25,6 +25,27 @@ class User(Base):
     password_hash: Mapped[str] = mapped_column(String(255))
     active: Mapped[bool] = mapped_column(Boolean, default=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    person_number: Mapped[int | None] = mapped_column(
+        Integer, index=True, unique=True, doc="stable pseudonymous code P01 = 1, assigned at creation")
+
+    @property
+    def person_code(self) -> str:
+        """The pseudonymous code exports and reports use for this person (``P01``)."""
+        return person_code(self.person_number) if self.person_number else f"U{self.id}"
+
+
+def person_code(number: int) -> str:
+    """``P01`` for 1, ``P123`` for 123."""
+    return f"P{number:02d}"
+
+
+@event.listens_for(User, "before_insert")
+def _assign_person_number(_mapper, connection, user: User) -> None:  # type: ignore[no-untyped-def]
+    # Once, at creation, the next free number; it never changes, so exports made before and
+    # after someone new takes part give everyone the same code.
+    if user.person_number is None:
+        top = connection.execute(select(func.max(User.person_number))).scalar()
+        user.person_number = (top or 0) + 1
 
 
 class AuthSession(Base):
