@@ -36,6 +36,9 @@ def run_server(
         reload=reload,
         log_level=settings.log_level,
         server_header=False,  # no "server: uvicorn" (docs/reliability.md, Hardening)
+        # forwarded headers only from the configured proxies (uvicorn trusts 127.0.0.1 itself)
+        proxy_headers=bool(settings.trusted_proxies),
+        forwarded_allow_ips=[str(p) for p in settings.trusted_proxies],
     )
 
 
