@@ -35,7 +35,12 @@ __all__ = [
     "update_subject",
 ]
 
-CODE_PATTERN = re.compile(r"^[A-Z0-9][A-Z0-9-]{1,31}$")
+CODE_PATTERN = re.compile(r"^[A-Z0-9][A-Z0-9\-]{1,31}$")
+#: The same rule for a browser's ``<input pattern>`` (matched whole, before upper-casing; valid
+#: under the ``v`` flag that current browsers use, where a bare ``-`` in a class is an error).
+CODE_INPUT_PATTERN = r"[A-Za-z0-9][A-Za-z0-9\-]{1,31}"
+CODE_RULE = ("2–32 characters: letters A–Z, digits and '-', starting with a letter or digit, "
+             "with at least one digit (a pseudonym such as S-07)")
 _LETTER_RUN = re.compile(r"[A-Z]{5,}")
 _DIGITS8 = re.compile(r"(?<!\d)\d{8}(?!\d)")
 _DASHED = re.compile(r"(?<!\d)(\d{1,4})-(\d{1,2})-(\d{1,4})(?!\d)")
@@ -72,10 +77,7 @@ def check_code(code: str) -> str:
     """The code, upper-cased and stripped, or SubjectError explaining the rule it breaks."""
     code = code.strip().upper()
     if not CODE_PATTERN.match(code):
-        raise SubjectError(
-            "code must be 2–32 characters: letters A–Z, digits and '-', starting with a letter "
-            "or digit (a pseudonym such as S-07)", "code",
-        )
+        raise SubjectError(f"code must be {CODE_RULE}", "code")
     if not any(ch.isdigit() for ch in code):
         raise SubjectError("code must contain a digit (a pseudonym such as S-07, not a name)",
                            "code")

@@ -6,7 +6,7 @@ import { settingsEditor } from "./settings-editor.js";
 
 export function subjectForm(meta, { onCreated, onCancel }) {
   const error = h("p.form-error", { role: "alert" });
-  const code = h("input", { name: "code", required: true, maxlength: 64, placeholder: "e.g. S-07", pattern: "[A-Za-z0-9._-]+", "aria-describedby": "code-help" });
+  const code = h("input", { name: "code", required: true, maxlength: 32, placeholder: "e.g. S-07", pattern: meta.subject_code.pattern, title: meta.subject_code.rule, "aria-describedby": "code-help" });
   const height = h("input", { name: "height_cm", type: "number", min: 101, max: 230, step: "0.1", required: true });
   const weight = h("input", { name: "weight_kg", type: "number", min: 21, max: 200, step: "0.1", required: true });
   const age = h("input", { name: "age_years", type: "number", min: 1, max: 120, step: 1, required: true });

@@ -27,6 +27,7 @@ from gaitloop.core.protocol import (
 )
 from gaitloop.core.settings import FIXED_DEFAULTS, FIXED_SETTINGS, SETTINGS, SettingSpec
 from gaitloop.services.events import EPHEMERAL_KINDS, TRIAL_EVENT_KINDS
+from gaitloop.services.subjects import CODE_INPUT_PATTERN, CODE_RULE
 
 router = APIRouter(route_class=TransactionRoute, tags=["meta"])
 
@@ -65,6 +66,7 @@ def meta() -> dict[str, Any]:
         # same rated window.
         "timing": {"transient_s": TRANSIENT_S, "rating_window_s": RATED_S,
                    "trial_measure_s": RATED_S},
+        "subject_code": {"pattern": CODE_INPUT_PATTERN, "rule": CODE_RULE},
     }
 
 
