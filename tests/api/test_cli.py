@@ -43,6 +43,26 @@ def test_db_upgrade_and_users(tmp_path: Path) -> None:
     assert short.returncode == 2 and "at least" in short.stderr
     listed = json.loads(_run(["users", "list", "--json"], env).stdout)
     assert [(u["username"], u["role"]) for u in listed] == [("t.one", "therapist")]
+    # the way back into an account: a new password from stdin, checked like any password
+    reset = _run(["users", "set-password", "t.one", "--password-stdin"], env,
+                 stdin="another-long-passphrase\n")
+    assert reset.returncode == 0 and "reset" in reset.stdout, reset.stderr
+    weak = _run(["users", "set-password", "t.one", "--password-stdin"], env, stdin="password12\n")
+    assert weak.returncode == 2
+    nobody = _run(["users", "set-password", "x.none", "--password-stdin"], env, stdin="x\n")
+    assert nobody.returncode == 2 and "no account named" in nobody.stderr
+    from sqlalchemy import select
+
+    from gaitloop.db import make_engine, make_session_factory
+    from gaitloop.db.models import User
+    from gaitloop.services.accounts import verify_password
+
+    engine = make_engine(env["GAITLOOP_DATABASE_URL"])
+    with make_session_factory(engine)() as db:
+        stored = db.scalar(select(User.password_hash).where(User.username == "t.one"))
+    engine.dispose()
+    assert verify_password(stored, "another-long-passphrase")
+    assert not verify_password(stored, "long-enough-password")
 
 
 def test_demo_setup_prints_passwords_once(tmp_path: Path) -> None:

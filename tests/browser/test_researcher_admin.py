@@ -75,12 +75,32 @@ def test_admin_creates_a_user_and_changes_the_role(app_server, page) -> None:  #
     form.get_by_role("button", name="Create user").click()
     row = users.locator('tr[data-username="nurse-ui"]')
     expect(row).to_be_visible()
+    # a role change waits for its confirmation; Cancel puts the select back
+    page.get_by_label("Role of nurse-ui").select_option("researcher")
+    row.get_by_role("button", name="Cancel").click()
+    expect(page.get_by_label("Role of nurse-ui")).to_have_value("therapist")
+    assert query(app_server, "SELECT role FROM users WHERE username = 'nurse-ui'")[0][0] == "therapist"
     page.get_by_label("Role of nurse-ui").select_option("clinician")
+    expect(row.get_by_text("Change nurse-ui from therapist to clinician?")).to_be_visible()
+    row.get_by_role("button", name="Change role").click()
     expect(page.get_by_label("Role of nurse-ui")).to_have_value("clinician")
     expect(page.get_by_label("Role of nurse-ui")).to_be_enabled()
     role = eventually(lambda: query(app_server, "SELECT role FROM users WHERE username = 'nurse-ui'"),
                       lambda r: r and r[0][0] == "clinician")
     assert role[0][0] == "clinician"
+    # the way back into an account: a weak password is refused in words, a good one is set
+    row = users.locator('tr[data-username="nurse-ui"]')
+    before = query(app_server, "SELECT password_hash FROM users WHERE username = 'nurse-ui'")[0][0]
+    row.get_by_role("button", name="Reset password…").click()
+    reset = row.get_by_role("form", name="Reset the password of nurse-ui")
+    reset.get_by_label("New password for nurse-ui").fill("password12")
+    reset.get_by_role("button", name="Set password").click()
+    expect(reset.get_by_role("alert")).not_to_be_empty()
+    reset.get_by_label("New password for nurse-ui").fill("a-new-passphrase-for-the-nurse")
+    reset.get_by_role("button", name="Set password").click()
+    expect(reset).to_be_hidden()
+    eventually(lambda: query(app_server, "SELECT password_hash FROM users WHERE username = 'nurse-ui'"),
+               lambda r: r and r[0][0] != before)
     screenshot(page, "admin-users")
     audit_both_sizes(page, "admin: users", key={"user table": users}, touch={
         "role selects": users.locator("select"),

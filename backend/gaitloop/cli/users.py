@@ -65,3 +65,43 @@ def list_(as_json: bool = typer.Option(False, "--json", help="Machine-readable o
     for u in users:
         state = "" if u.active else "  (inactive)"
         typer.echo(f"{u.username:<24} {u.role:<11} {u.display_name}{state}")
+
+
+@app.command("set-password")
+def set_password(
+    username: str = typer.Argument(..., help="The account's login name."),
+    password_stdin: bool = typer.Option(
+        False, "--password-stdin", help="Read the new password from standard input."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+) -> None:
+    """Reset a user's password (the way back into an account); it signs the user out everywhere.
+
+    The password is read from stdin, never from the command line. Audited as ``user.update``."""
+    from sqlalchemy import select
+
+    from gaitloop.db.models import User
+    from gaitloop.services.accounts import AccountError
+    from gaitloop.services.audit import NamedActor
+    from gaitloop.services.users import update_user
+
+    if not password_stdin:
+        raise typer.BadParameter("pass --password-stdin and pipe the password in")
+    password = sys.stdin.readline().rstrip("\r\n")
+    engine, factory = _session()
+    try:
+        with factory.begin() as session:
+            user = session.scalar(select(User).where(User.username == username.strip().lower()))
+            if user is None:
+                typer.echo(f"error: no account named {username!r}", err=True)
+                raise typer.Exit(2)
+            update_user(session, user, NamedActor("cli"), password=password)
+    except AccountError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from exc
+    finally:
+        engine.dispose()
+    if as_json:
+        typer.echo(json.dumps({"username": user.username, "password": "reset"}))
+    else:
+        typer.echo(f"password of {user.username} reset; their sessions are signed out")

@@ -54,18 +54,58 @@ export async function mount(root, ctx) {
       return;
     }
     if (!users.length) return clear(listBox, stateBlock("empty", "No users", "Create the first user below."));
-    clear(listBox, h("table", { "data-testid": "users-table" }, h("thead", h("tr", ["User", "Display name", "Role", "Active", "Created"].map((t) => h("th", { scope: "col" }, t)))),
+    clear(listBox, h("table", { "data-testid": "users-table" }, h("thead", h("tr", ["User", "Display name", "Role", "Active", "Created", "Password"].map((t) => h("th", { scope: "col" }, t)))),
       h("tbody", users.map((u) => {
         const self = u.id === ctx.me.id;
-        const sel = h("select", { "aria-label": `Role of ${u.username}`, disabled: self, onchange: (e) => patch(u, { role: e.target.value }, e.target) },
+        // a role decides what the person may see and change: the change waits for a confirmation
+        const sel = h("select", { "aria-label": `Role of ${u.username}`, disabled: self, onchange: (e) => confirmIn(e.target.closest("td"),
+          `Change ${u.username} from ${u.role} to ${e.target.value}? They get what a ${e.target.value} may see and do.`, "Change role",
+          () => patch(u, { role: e.target.value }, e.target), () => { e.target.value = u.role; }) },
           ROLES.map((r) => h("option", { value: r, selected: r === u.role }, r)));
         // a switch: on = the account may sign in; the symbol repeats the word, for sighted users only
         const toggle = h("button", { type: "button", role: "switch", "aria-checked": String(u.active), "aria-label": `${u.username} ${u.active ? "active" : "inactive"}`, disabled: self, onclick: (e) => patch(u, { active: !u.active }, e.currentTarget) },
           h("span", { "aria-hidden": "true" }, u.active ? "✓" : "✗"), u.active ? "active" : "inactive");
+        const reset = h("button", { type: "button", onclick: (e) => passwordPanel(u, e.currentTarget.closest("td")) }, "Reset password…");
         return h("tr", { dataset: { username: u.username } }, h("th", { scope: "row" }, u.username, self ? h("span.small.muted", " (you)") : null), h("td", u.display_name),
-          h("td", sel), h("td", toggle), h("td.small", fmtTime(u.created_at)));
+          h("td", sel), h("td", toggle), h("td.small", fmtTime(u.created_at)), h("td", reset));
       }))));
   }
+  // An inline question under a control: the action runs only on the confirming button.
+  function confirmIn(cell, question, yes, onYes, onNo = () => {}) {
+    cell.querySelector(".confirm-inline")?.remove();
+    const box = h("div.confirm-inline", { role: "group", "aria-label": question },
+      h("p.small", question),
+      h("div.row", h("button.primary", { type: "button", onclick: () => { box.remove(); onYes(); } }, yes),
+        h("button", { type: "button", onclick: () => { box.remove(); onNo(); } }, "Cancel")));
+    cell.append(box);
+    box.querySelector("button").focus();
+  }
+
+  // The way back into an account: a new password, checked by the server's rules; the user is
+  // signed out everywhere (PATCH /users/{id} {password}).
+  function passwordPanel(u, cell) {
+    cell.querySelector(".password-reset")?.remove();
+    const input = h("input", { type: "password", autocomplete: "new-password", required: true, minlength: 10, "aria-label": `New password for ${u.username}` });
+    const err = h("p.form-error", { role: "alert" });
+    const save = h("button.primary", { type: "submit" }, "Set password");
+    const panel = h("form.password-reset.stack", { "aria-label": `Reset the password of ${u.username}`, onsubmit: async (e) => {
+      e.preventDefault();
+      err.textContent = "";
+      await busy(save, async () => {
+        try {
+          await api.patch(`/users/${u.id}`, { password: input.value });
+          panel.remove();
+          toast(`Password of ${u.username} reset; they are signed out everywhere`, "ok");
+        } catch (ex) {
+          err.textContent = describe(ex);
+        }
+      });
+    } }, h("p.small", `${u.username} will be signed out on every device and must use the new password. Hand it over in person.`),
+    input, err, h("div.row", save, h("button", { type: "button", onclick: () => panel.remove() }, "Cancel")));
+    cell.append(panel);
+    input.focus();
+  }
+
   await load();
   return null;
 }
