@@ -71,7 +71,7 @@ export function describe(err) {
     if (err.status === 404 && err.code === "not_found" && err.message === "Not Found") {
       return "This server does not offer this function yet.";
     }
-    return err.field ? `${err.message} (${err.field})` : err.message;
+    return err.message; // the server names the field in words; the key itself (e.g. "code") helps nobody
   }
   return String(err?.message || err);
 }

@@ -58,3 +58,23 @@ def test_cli_evaluate_json(tmp_path) -> None:
     assert out.exit_code == 0, out.output
     d = json.loads(out.stdout.strip().splitlines()[-1])
     assert {"table3", "table4", "table5"} <= set(d) and "mean_reversion" in d["table5"]
+
+
+def test_cli_evaluate_prints_text_by_default(tmp_path) -> None:
+    """Text by default, the same on every command; JSON only with --json (issue 21, item 10)."""
+    import typer
+    from typer.testing import CliRunner
+
+    from gaitloop.cli.sim import register
+    from gaitloop.services.tidy import write_tidy
+    from gaitloop.sim.study import study_tables
+
+    app = typer.Typer()
+    register(app)
+    write_tidy(tmp_path, study_tables(simulate_study(2, seed=5)))
+    out = CliRunner().invoke(app, ["evaluate", "--data", str(tmp_path), "--splits", "1",
+                                   "--seed", "0", "--workers", "1"])
+    assert out.exit_code == 0, out.output
+    assert "Table III (S3)" in out.output and "C1 same setting and direction" in out.output
+    assert "1 splits of" in out.output  # said before the run starts
+    assert not out.stdout.lstrip().startswith("{")

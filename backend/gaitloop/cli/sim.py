@@ -16,10 +16,10 @@ simulate_app = typer.Typer(name="simulate", help="Simulated studies and closed-l
                            no_args_is_help=True)
 
 
-def _bar(total: int, desc: str, enabled: bool):
-    from tqdm import tqdm
+def _bar(total: int, desc: str, enabled: bool):  # type: ignore[no-untyped-def]
+    from gaitloop.cli.progress import progress_bar
 
-    return tqdm(total=total, desc=desc, disable=not enabled, unit="subject")
+    return progress_bar(total, desc, "subject", enabled)
 
 
 def _parse_scenarios(spec: str) -> list[int]:
@@ -80,12 +80,14 @@ def evaluate_cmd(
 
     After the first splits it prints the whole run's estimate on stderr ("500 splits: about N s
     with W workers"); the progress bar then shows the time left."""
-    from tqdm import tqdm
-
+    from gaitloop.cli.progress import progress_bar
     from gaitloop.sim.evaluation import evaluate_study
 
     dataset = _load_dataset(data)
-    with tqdm(total=splits, desc="splits", disable=as_json, unit="split") as bar:
+    if not as_json:
+        typer.echo(f"{splits} splits of {len(dataset)} rating samples; the whole run's estimate "
+                   "follows after the first splits (--splits 20 for a quick look)", err=True)
+    with progress_bar(splits, "splits", "split", not as_json) as bar:
         state = {"done": 0, "told": False}
 
         def progress(fraction: float, msg: str = "") -> None:
@@ -101,7 +103,11 @@ def evaluate_cmd(
 
         result = evaluate_study(dataset, splits=splits, seed=seed, progress=progress,
                                 workers=workers or None)
-    typer.echo(json.dumps(result, indent=None if as_json else 2))
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    for line in evaluation_text(result):
+        typer.echo(line)
 
 
 @simulate_app.command("trials")
@@ -128,7 +134,11 @@ def simulate_trials_cmd(
         result = run_study_trials(dataset, subjects, seed, nums, cap=cap,
                                   progress=lambda i, n: bar.update(1), recommender=recommender,
                                   members=members)
-    typer.echo(json.dumps(result, indent=None if as_json else 2))
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    for line in trials_text(result):
+        typer.echo(line)
 
 
 @simulate_app.command("tune")
@@ -185,6 +195,7 @@ def simulate_compare_cmd(
                                  help="Strategy of FIRST to compare (forward, paper, heuristic, ...)."),
     against: str | None = typer.Option(None, "--against",
                                        help="Strategy of SECOND (default: the same as --strategy)."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
 ) -> None:
     """Paired comparison of two `simulate trials --json` runs on reached (trials reached by only
     one of them, exact two-sided sign test). The runs must use the same --seed, --subjects,
@@ -213,7 +224,64 @@ def simulate_compare_cmd(
     except ValueError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
-    typer.echo(json.dumps(result))
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    typer.echo(", ".join(f"{k}: {v}" for k, v in result.items()))
+
+
+def _pm(pair: list | None, digits: int = 2) -> str:  # type: ignore[type-arg]
+    """``[mean, sd]`` as ``m ± sd`` (– for missing values)."""
+    if not pair or pair[0] is None:
+        return "–"
+    sd = "" if len(pair) < 2 or pair[1] is None else f" ± {pair[1]:.{digits}f}"
+    return f"{pair[0]:.{digits}f}{sd}"
+
+
+def evaluation_text(result: dict) -> list[str]:  # type: ignore[type-arg]
+    """Tables III–V of ``evaluate`` as lines (the full numbers are in ``--json``)."""
+    meta = result["meta"]
+    out = [(f"{meta['splits']} splits, {meta['n_rows']} rating samples of {meta['n_conditions']} "
+           f"conditions, seed {meta['seed']} ({meta['seconds']:.0f} s)")]
+    for level, phases in result["table3"].items():
+        out.append(f"Table III ({level}), mean ± sd over splits of Δr̄ab: the mean predicted "
+                   "reward of samples rated a minus that of samples rated b:")
+        for phase, d in phases.items():
+            out.append(f"  {phase:<4} " + "  ".join(f"{k.replace('d', 'Δr')} {_pm(v)}"
+                                                   for k, v in d.items()))
+    out.append("Table IV, steady-state model error ē (eq. 9, share of the setting's range):")
+    out.append("  " + "  ".join(f"{k} {_pm(v, 3)}" for k, v in result["table4"].items()))
+    for level, rows in result["table5"].items():
+        out.append(f"Table V ({level}), % of samples: C1 same setting and direction as the "
+                   "data collection, C2 same setting, opposite direction, C3 another setting:")
+        for setting, c in rows.items():
+            out.append(f"  {setting:<15} " + "  ".join(f"{k.upper()} {_pm(v, 1)}"
+                                                      for k, v in c.items()))
+    return out
+
+
+def trials_text(result: dict) -> list[str]:  # type: ignore[type-arg]
+    """Table VII and the baselines of ``simulate trials`` as lines (all of it in ``--json``)."""
+    main = result["recommender"]
+    rows = {main: {"reached": result["reached"], "reached_share": result["reached_share"],
+                   "not_degraded_gt": result["not_degraded_gt"],
+                   "improved_gt": result["improved_gt"]}, **result["baselines"]}
+
+    def pct(v: object) -> str:  # the results are percentages already
+        return "–" if not isinstance(v, (int, float)) else f"{v:.1f} %"
+
+    out = [(f"{'strategy':<15} {'reached':>9} {'improved':>9} {'not degraded':>13}   "
+           "(ground truth, per trial)")]
+    for name, m in rows.items():
+        out.append(f"{name:<15} {pct(m.get('reached_share')):>9} {pct(m.get('improved_gt')):>9} "
+                   f"{pct(m.get('not_degraded_gt')):>13}")
+    t7 = result["table7"]
+    apt = "–" if t7.get("apt") is None else f"{t7['apt']:.1f}"
+    out.append(f"Table VII of {main}: {t7['trials']} trials, reached {t7['reached']} "
+               f"({pct(t7['reached_share'])}), APT {apt}, improved {pct(t7['improved'])}, not "
+               f"degraded {pct(t7['not_degraded'])}; answers ✓ {t7['agree']} ✗ {t7['disagree']} "
+               f"? {t7['unsure']}, none {t7['no_response']}")
+    return out
 
 
 def _training_subjects(data: Path):
@@ -238,4 +306,4 @@ def register(app: typer.Typer) -> None:
     app.command("evaluate")(evaluate_cmd)
 
 
-__all__ = ["evaluate_cmd", "register", "simulate_app"]
+__all__ = ["evaluate_cmd", "evaluation_text", "register", "simulate_app", "trials_text"]

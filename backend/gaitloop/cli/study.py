@@ -290,8 +290,7 @@ def import_study_cmd(
 ) -> None:
     """Import a study collected elsewhere from a manifest, all or nothing; re-importing the same
     manifest and files changes nothing."""
-    from tqdm import tqdm
-
+    from gaitloop.cli.progress import progress_bar
     from gaitloop.db.engine import read_only
     from gaitloop.services.audit import NamedActor
     from gaitloop.services.study_import import StudyImportError, check_import, write_import
@@ -303,8 +302,7 @@ def import_study_cmd(
         if not sep or not name or not username:
             raise typer.BadParameter(f"{item!r}: write NAME=USERNAME", param_hint="--rater")
         raters[name] = username
-    with _factory(database) as f, tqdm(total=100, disable=as_json, unit="%",
-                                       bar_format="{l_bar}{bar}| {n:.0f}/100 % {desc}") as bar:
+    with _factory(database) as f, progress_bar(100, "import", "%", not as_json) as bar:
         def progress(fraction: float, message: str) -> None:
             bar.n = round(100 * fraction)
             bar.set_description_str(message, refresh=True)
