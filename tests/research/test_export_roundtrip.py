@@ -63,7 +63,17 @@ def test_export_validates_and_round_trips_through_an_empty_database(source: dict
         meta = json.loads(zf.read("datapackage.json"))
     report = frictionless.validate(unpacked / "datapackage.json")
     assert report.valid, report.flatten(["rowNumber", "fieldName", "type", "message"])[:5]
-    assert [r["name"] for r in meta["resources"]] == list(TABLE_ORDER)
+    names = [r["name"] for r in meta["resources"]]
+    assert names[:len(TABLE_ORDER)] == list(TABLE_ORDER)
+    # every signal file is a resource with its schema, and the validator checked every resource
+    signal_resources = {r["path"]: r for r in meta["resources"][len(TABLE_ORDER):]}
+    assert sorted(signal_resources) == sorted(meta["gaitloop"]["signals"])
+    assert len(report.tasks) == len(meta["resources"]) and all(t.valid for t in report.tasks)
+    checked = {t.name: t.stats["rows"] for t in report.tasks}
+    assert all(checked[r["name"]] > 0 for r in signal_resources.values())
+    one = next(iter(signal_resources.values()))
+    assert {k: one["schema"]["fields"][0][k] for k in ("name", "type", "unit")} == {
+        "name": "time", "type": "number", "unit": "s"}
     for r in meta["resources"]:
         for f in r["schema"]["fields"]:
             assert f["description"] and f["type"]

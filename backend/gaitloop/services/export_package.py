@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime
 from typing import Any
 
@@ -20,6 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop import __version__
+from gaitloop.core.signals import CHANNEL_UNITS
 from gaitloop.db.models import Recording
 from gaitloop.services import tidy
 from gaitloop.services.export_csv import csv_text
@@ -27,14 +28,38 @@ from gaitloop.services.export_schema import FORMAT, TABLE_ORDER, TABLES
 from gaitloop.services.export_signals import signal_csv, signal_path
 from gaitloop.services.export_tables import ExportTables
 
-__all__ = ["datapackage", "signal_recordings", "to_json", "to_zip_bytes", "write_zip"]
+__all__ = ["datapackage", "signal_recordings", "signal_resource", "to_json", "to_zip_bytes",
+           "write_zip"]
 
 #: ``progress(done, total)``: signal files written so far out of those the zip will hold
 SignalProgress = Callable[[int, int], None]
 
 
-def datapackage(tables: ExportTables, signals: Sequence[str] = ()) -> dict[str, Any]:
-    """The ``datapackage.json`` descriptor for ``tables`` and the zip's ``signals`` members."""
+_SIGNAL_WORDS = {"time": "time from the start of the recording",
+                 "gait_index": "gait index: position in the right leg's stride, 0–100 %",
+                 "gait_index_left": "gait index of the left leg, 0–100 %"}
+
+
+def signal_resource(member: str, channels: Sequence[str]) -> dict[str, Any]:
+    """The Table Schema resource of one signal file (``signals/condition-00001.csv``: ``;``
+    separated, the header row, a units row — skipped as a comment row —, one row per sample), so
+    that a validator checks every value of it too."""
+    fields = [{"name": n, "type": "number", "unit": CHANNEL_UNITS.get(n, "1"),
+               "description": _SIGNAL_WORDS.get(n) or n.replace("_", " "),
+               "constraints": {"required": True}} for n in ["time", *channels]]
+    return {"name": member.removesuffix(".csv").replace("/", "-"), "path": member,
+            "profile": "tabular-data-resource", "format": "csv", "mediatype": "text/csv",
+            "encoding": "utf-8", "dialect": {"delimiter": ";", "commentRows": [2]},
+            "description": "The recording of one condition: time (s) from 0, then its channels "
+                           "in SI units (angles in rad, torques in N·m, powers in W; the "
+                           "settings tables use degrees); row 2 names the units.",
+            "schema": {"fields": fields}}
+
+
+def datapackage(tables: ExportTables, signals: Sequence[str] = (),
+                signal_channels: Mapping[str, Sequence[str]] | None = None) -> dict[str, Any]:
+    """The ``datapackage.json`` descriptor for ``tables`` and the zip's ``signals`` members
+    (``signal_channels``: each member's channels, for its resource)."""
     resources = []
     for name in TABLE_ORDER:
         spec = TABLES[name]
@@ -45,6 +70,7 @@ def datapackage(tables: ExportTables, signals: Sequence[str] = ()) -> dict[str, 
         resources.append({"name": name, "path": f"{name}.csv", "profile": "tabular-data-resource",
                           "format": "csv", "mediatype": "text/csv", "encoding": "utf-8",
                           "description": spec["description"], "schema": schema})
+    resources += [signal_resource(m, (signal_channels or {}).get(m, ())) for m in signals]
     return {
         "profile": "tabular-data-package",
         "name": "gaitloop-study",
@@ -52,8 +78,8 @@ def datapackage(tables: ExportTables, signals: Sequence[str] = ()) -> dict[str, 
         "description": "Subjects, sessions, conditions with settings, per-phase features, "
                        "ratings, models, trials and trial steps of a gaitloop study. "
                        "Pseudonymous codes only. Signal files (signals/*.csv, semicolon-"
-                       "separated, a units row under the header) are listed under "
-                       "gaitloop.signals.",
+                       "separated, a units row under the header) are resources too and are "
+                       "listed under gaitloop.signals.",
         "version": FORMAT,
         "created": datetime.now(UTC).replace(microsecond=0).isoformat(),
         "licenses": [{"name": "other-closed", "title": "Study data: terms set by the study"}],
@@ -94,6 +120,7 @@ def write_zip(db: Session, tables: ExportTables, target: Any, signals: bool = Fa
     recording's data released once written; ``progress`` is called after each). Returns the
     signal files' member names."""
     sig_names: list[str] = []
+    channels: dict[str, list[str]] = {}
     with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         if signals:
             todo = signal_recordings(db, tables)
@@ -105,10 +132,11 @@ def write_zip(db: Session, tables: ExportTables, target: Any, signals: bool = Fa
                 zf.writestr(name, signal_csv(row), compresslevel=1)  # fast; text compresses well
                 db.expire(row, ["data"])  # keep one recording's samples in memory, not all
                 sig_names.append(name)
+                channels[name] = list(row.channels)
                 if progress is not None:
                     progress(done, len(todo))
         for name in TABLE_ORDER:
             zf.writestr(f"{name}.csv", csv_text(name, tables.rows[name]))
-        zf.writestr("datapackage.json", json.dumps(datapackage(tables, sig_names), indent=2,
-                                                   ensure_ascii=False))
+        zf.writestr("datapackage.json", json.dumps(datapackage(tables, sig_names, channels),
+                                                   indent=2, ensure_ascii=False))
     return sig_names
