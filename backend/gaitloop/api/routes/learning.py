@@ -10,7 +10,7 @@ from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
 from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.learning import JobOut, ModelOut, TrainIn
-from gaitloop.api.sse import event_stream_response
+from gaitloop.api.sse import StreamTicket, admit_stream, event_stream_response
 from gaitloop.db.models import Job, ModelVersion
 from gaitloop.services import audit, events, jobs
 from gaitloop.services import models as model_service
@@ -70,9 +70,11 @@ def get_job(job_id: int, db: Session = Depends(get_db, scope="function"),
 
 @router.get("/jobs/{job_id}/events", tags=["jobs"],
             summary="Live job progress (Server-Sent Events: job_progress, model_ready)")
-def job_events(job_id: int, request: Request, db: Session = Depends(get_db, scope="function"),
+def job_events(job_id: int, request: Request,
+               ticket: StreamTicket = Depends(admit_stream, scope="function"),
+               db: Session = Depends(get_db, scope="function"),
                _: Principal = Depends(_read_models)):  # type: ignore[no-untyped-def]
     _job(db, job_id)
     return event_stream_response(
         request, events.job_stream(job_id), lambda s: jobs.job_state(_job(s, job_id)),
-        request_session=db)
+        request_session=db, ticket=ticket)

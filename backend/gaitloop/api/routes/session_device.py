@@ -12,7 +12,7 @@ from gaitloop.api.auth import Principal, require_roles
 from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
 from gaitloop.api.routing import TransactionRoute
-from gaitloop.api.sse import event_stream_response
+from gaitloop.api.sse import StreamTicket, admit_stream, event_stream_response
 from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import Condition, StudySession
 from gaitloop.services import audit
@@ -68,6 +68,7 @@ def stop(session_id: int, request: Request, db: Session = Depends(get_db, scope=
 @router.get("/{session_id}/events",
             summary="Live session events (SSE): measurement, recording_stored")
 def session_events(session_id: int, request: Request,
+                   ticket: StreamTicket = Depends(admit_stream, scope="function"),
                    db: Session = Depends(get_db, scope="function"),
                    _: Principal = Depends(_read)):  # type: ignore[no-untyped-def]
     _session(db, session_id)
@@ -76,4 +77,5 @@ def session_events(session_id: int, request: Request,
     def state(_s: Session) -> dict[str, Any]:
         return {"session_id": session_id, "walking_condition_id": walkers.walking(session_id)}
 
-    return event_stream_response(request, session_stream(session_id), state, request_session=db)
+    return event_stream_response(request, session_stream(session_id), state, request_session=db,
+                                 ticket=ticket)

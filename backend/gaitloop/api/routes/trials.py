@@ -13,7 +13,7 @@ from gaitloop.api.deps import get_db
 from gaitloop.api.errors import APIError
 from gaitloop.api.routing import TransactionRoute
 from gaitloop.api.schemas.trials import ApplyIn, ResponseIn, StepRatingsIn, TrialIn
-from gaitloop.api.sse import event_stream_response
+from gaitloop.api.sse import StreamTicket, admit_stream, event_stream_response
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import StudySession, Subject, Trial
@@ -96,12 +96,15 @@ def get_trial(trial_id: int, db: Session = Depends(get_db, scope="function"),
 
 @router.get("/{trial_id}/events",
             summary="Live events (Server-Sent Events; replay with Last-Event-ID)")
-def trial_events(trial_id: int, request: Request, db: Session = Depends(get_db, scope="function"),
+def trial_events(trial_id: int, request: Request,
+                 ticket: StreamTicket = Depends(admit_stream, scope="function"),
+                 db: Session = Depends(get_db, scope="function"),
                  _: Principal = Depends(_read)):  # type: ignore[no-untyped-def]
     if db.get(Trial, trial_id) is None:
         raise APIError(404, "not_found", f"trial {trial_id} not found")
     return event_stream_response(request, events.trial_stream(trial_id),
-                                 lambda s: trial_state(s, trial_id), request_session=db)
+                                 lambda s: trial_state(s, trial_id), request_session=db,
+                                 ticket=ticket)
 
 
 @router.post("/{trial_id}/steps/{index}/response",
