@@ -35,7 +35,7 @@ def test_meta_lists_settings_phases_ratings_and_scenarios(api_app) -> None:  # t
     assert body["scenarios"][0]["title"] == "Limited foot clearance, foot dropping"
     assert body["scenarios"][0]["rule"] == [{"setting": "knee_rom", "direction": 1}]
     assert body["timing"] == {"transient_s": 15.0, "rating_window_s": 60.0,
-                              "trial_measure_s": 60.0}
+                              "trial_measure_s": 60.0, "no_samples_s": 20}
     assert [o["name"] for o in body["observations"]] == list(protocol.OBSERVATION_LABELS)
     assert {o for sc in body["scenarios"] for o in sc["observations"]} <= set(
         protocol.OBSERVATION_LABELS)

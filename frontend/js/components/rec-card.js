@@ -60,7 +60,9 @@ export function recCard(meta, handlers) {
       h("div.row", go, h("button", { type: "button", onclick: () => toggleOther(false) }, "Cancel")));
   }
 
-  function update(trial, pending) {
+  // silentS: seconds since the last sample arrived while this step is being measured (null while
+  // samples flow), so an adapter that sends nothing does not look like a measurement in progress
+  function update(trial, pending, silentS = null) {
     trialRef = trial;
     const step = trial.steps[trial.steps.length - 1] || { index: 0 };
     if (step.index !== current.index) {
@@ -118,6 +120,13 @@ export function recCard(meta, handlers) {
       applyBtn.textContent = "Apply";
       const t = meta.timing;
       const factor = trial.speedup && trial.speedup !== 1 ? ` (device time; ${trial.speedup}× faster here)` : "";
+      if (silentS !== null) {
+        body.replaceChildren(h("div.measuring.no-samples", { "data-testid": "no-samples", role: "status" },
+          h("div", h("strong", `No samples arriving — nothing for ${Math.round(silentS)} s`),
+            h("p.small.muted", trial.device === "virtual" ? "The virtual device has stopped sending. Reload the page; if it stays silent, finish this trial and start a new one."
+              : "The robot adapter sends nothing to this trial. Check that the adapter runs, is connected and streams to this trial; the measurement starts with its first samples."))));
+        return;
+      }
       body.replaceChildren(h("div.measuring", { "data-testid": "measuring" }, h("span.dot", { "aria-hidden": "true" }),
         h("div", h("strong", "Measuring the gait at the current settings…"),
           h("p.small.muted", `${t.transient_s} s to steady walking, then ${t.trial_measure_s} s of measurement${factor}. The recommendation appears here by itself.`))));

@@ -177,7 +177,7 @@ async function mountTrial(root, ctx, trialId) {
     const finished = trial.state !== "running";
     finishBtn.hidden = finished;
     settings.update(trial.current_settings, { marked: rec && !rec.stop && !finished ? rec.setting : null, bounds: s.safety_bounds, fixedValues: trial.fixed_settings });
-    card.update(trial, pending);
+    card.update(trial, pending, silentFor());
     tl.render(trial);
     const idx = step?.index ?? 0;
     rateTitle.textContent = `Rate now — the gait at step ${idx}`;
@@ -197,8 +197,25 @@ async function mountTrial(root, ctx, trialId) {
     return trial.steps.find((s) => s.index === i);
   }
 
+  // "No samples arriving" after this long without a sample while a step is being measured
+  const NO_SAMPLES_S = meta.timing.no_samples_s;
+  let lastSampleAt = Date.now();
+  function silentFor() {
+    const step = trial.steps[trial.steps.length - 1];
+    if (trial.state !== "running" || !step || step.measured || step.recommendation) return null;
+    const s = (Date.now() - lastSampleAt) / 1000;
+    return s >= NO_SAMPLES_S ? s : null;
+  }
+  const silenceTimer = setInterval(() => { if (silentFor() !== null) render(); }, 5000);
+
   function onEvent(kind, d) {
-    if (kind === "measurement") return plot.push(d);
+    if (kind === "measurement") {
+      const wasSilent = silentFor() !== null;
+      lastSampleAt = Date.now();
+      if (wasSilent) render();
+      return plot.push(d);
+    }
+    if (kind === "settings_applied") lastSampleAt = Date.now(); // a new walk: its own grace time
     if (kind === "state") {
       trial = d;
     } else if (kind === "measured") {
@@ -357,6 +374,7 @@ async function mountTrial(root, ctx, trialId) {
   window.gaitloop.trialStream = stream;
   return () => {
     stream.close();
+    clearInterval(silenceTimer);
     document.removeEventListener("keydown", onKey);
     connectionBanner("trial", false);
     if (window.gaitloop.trialStream === stream) delete window.gaitloop.trialStream;

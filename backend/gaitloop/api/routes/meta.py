@@ -65,7 +65,10 @@ def meta() -> dict[str, Any]:
         # Paper Appendix: 15 s transient, then the 60 s rated walk; a live trial measures the
         # same rated window.
         "timing": {"transient_s": TRANSIENT_S, "rating_window_s": RATED_S,
-                   "trial_measure_s": RATED_S},
+                   "trial_measure_s": RATED_S,
+                   # wall-clock seconds without a sample while a step is measured before the
+                   # live view says "no samples arriving" (adapters stream every ~0.1–1 s)
+                   "no_samples_s": 20},
         "subject_code": {"pattern": CODE_INPUT_PATTERN, "rule": CODE_RULE},
     }
 
