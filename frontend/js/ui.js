@@ -2,12 +2,17 @@
 
 import { describe } from "./api.js";
 
+// The toasts stay in a narrow column at the bottom left, in the space the views keep free of
+// controls (app.css, "toasts"); at most two at a time, so the column stays that short.
+const MAX_TOASTS = 2;
+
 export function toast(message, kind = "info", ms = 2500) {
   const box = document.getElementById("toasts");
   const el = document.createElement("div");
   el.className = `toast toast-${kind}`;
   el.textContent = message;
   box.append(el);
+  while (box.children.length > MAX_TOASTS) box.firstElementChild.remove();
   setTimeout(() => el.remove(), ms);
 }
 

@@ -119,13 +119,25 @@ async function mountSession(root, ctx, sessionId) {
   // ending the session: a confirmation in place (what stays unrated is said before it is final)
   const finishPanel = h("div.card.finish-panel", { hidden: true, role: "region", "aria-label": "Finish this session" });
   const finishBtn = closed ? null : h("button", { type: "button", "aria-expanded": "false", onclick: () => askFinish() }, "Finish session…");
-  const head = h("div.trial-bar", h("span.title", `Session ${session.id}`), h("span", `subject ${subject.code} · ${session.protocol === "multi_deviation" ? "multi_deviation" : "Table VIII"}`), h("span.spacer"), progressText,
+  const barInfo = `subject ${subject.code} · ${session.protocol === "multi_deviation" ? "multi_deviation" : "Table VIII"}`;
+  const head = h("div.trial-bar.collect-bar", h("span.title", `Session ${session.id}`), h("span.bar-info", { title: barInfo }, barInfo), h("span.spacer"), progressText,
     finishBtn, h("a.button", { href: `#/collect/subject/${subject.id}` }, "Subject & sessions"));
   const listEl = h("ol.set-list", { "aria-label": "Protocol sets" });
   const setTitle = h("h2", { id: "set-title" });
   const setNote = h("p.small.muted");
   const targets = settingsTable(meta, { caption: "Target settings of this set", valueHeading: "Target", compact: true });
-  const timer = phaseTimer(meta.timing, { onPhase: (phase) => { pads.setDisabled(closed || phase === "transient"); updateSave(); } });
+  // The running set's timer is kept per session (which set, when it started, when the window
+  // opened), so a reload resumes the countdown where it stands instead of starting it again.
+  const timerKey = `gaitloop.setTimer.${sessionId}`;
+  const keepRun = (run) => {
+    try {
+      if (run) localStorage.setItem(timerKey, JSON.stringify({ ...run, condition_id: protocol.sets.find((x) => x.set === selected).condition_id }));
+      else localStorage.removeItem(timerKey);
+    } catch {
+      // not kept (private mode): a reload starts the set's timer again
+    }
+  };
+  const timer = phaseTimer(meta.timing, { onPhase: (phase) => { pads.setDisabled(closed || phase === "transient"); updateSave(); }, onRun: keepRun });
   const saveBtn = h("button.primary.big", { type: "button", disabled: true, onclick: () => save() }, "Save ratings");
   const saveLock = h("p.small.muted", { hidden: true, "data-testid": "save-lock" });
   const nextBtn = h("button.big", { type: "button", disabled: true, onclick: () => next() }, "Next set →");
@@ -141,18 +153,24 @@ async function mountSession(root, ctx, sessionId) {
     [1, 5, 20, 100].map((v) => h("option", { value: String(v) }, `${v}× real time`)));
   const walkBtn = h("button", { type: "button", "aria-pressed": "false", onclick: () => toggleWalk() }, "Walk on the virtual Lokomat");
 
-  root.append(head, finishPanel, h("div.collect-grid",
-    h("section.card", { "aria-labelledby": "sets-title" }, h("h2", { id: "sets-title" }, "32 sets"), listEl),
+  // The running set stays in view while rating: its card (title, timer, cues) sticks to the top
+  // of the window and the pads follow it directly; the targets and the virtual patient are below.
+  // The set list sticks too and leaves the bottom of its column free for the toasts.
+  const grid = h("div.collect-grid",
+    h("section.card.sets-card", { "aria-labelledby": "sets-title" }, h("h2", { id: "sets-title" }, "32 sets"), listEl),
     h("div.stack",
-      h("section.card", { "aria-labelledby": "set-title" }, setTitle, setNote, timer.el),
+      h("section.card.set-card", { "aria-labelledby": "set-title" },
+        h("div.set-head", setTitle, closed ? null : timer.cueToggle), setNote, timer.el),
       h("div.set-work",
-        h("section.card", { "aria-labelledby": "targets-title" }, h("h2", { id: "targets-title" }, "Target settings"), targets.el),
         h("section.card", { "aria-labelledby": "pads-title" }, h("h2", { id: "pads-title" }, "Rate the four phases"),
           closed ? h("p.form-error", `This session is ${session.status}; ratings are closed.`) : null,
+          pads.el, h("div.row", saveBtn, nextBtn), saveLock, saveNote,
           h("p.small.muted", "Blinded: you see only your own ratings; other raters' ratings stay hidden."),
-          pads.el, h("div.row", saveBtn, nextBtn), saveLock, saveNote, padsHelp(), h("p.kbd-help", h("kbd", "Enter"), " save · ", h("kbd", "N"), " next set · ", h("kbd", "Space"), " start set / skip transient"))),
+          padsHelp(), h("p.kbd-help", h("kbd", "Enter"), " save · ", h("kbd", "N"), " next set · ", h("kbd", "Space"), " start set / skip transient")),
+        h("section.card", { "aria-labelledby": "targets-title" }, h("h2", { id: "targets-title" }, "Target settings"), targets.el)),
       h("section.card", { "aria-labelledby": "cplot-title" }, h("h2", { id: "cplot-title" }, "Joint angles"),
-        closed ? null : h("div.row", walkBtn, walkSpeed), walkNote, plot.el, closed ? null : recUpload.el))));
+        closed ? null : h("div.row", walkBtn, walkSpeed), walkNote, plot.el, closed ? null : recUpload.el)));
+  root.append(head, finishPanel, grid);
 
   // Save follows the pads: locked during the transient (the walking is not steady yet)
   function updateSave() {
@@ -189,7 +207,10 @@ async function mountSession(root, ctx, sessionId) {
     plot.clear();
     walkStream = new LiveStream(`/sessions/${sessionId}/events`, ["state", "measurement", "recording_stored"], (kind, d) => {
       if (kind === "measurement") plot.push(d);
-      else if (kind === "recording_stored") toast(`Recording of the walk stored (condition ${d.condition_id}).`, "ok");
+      else if (kind === "recording_stored") {
+        const walked = protocol.sets.find((x) => x.condition_id === d.condition_id);
+        toast(walked ? `Recording of the walk of set ${walked.set} stored.` : "Recording of the walk stored.", "ok");
+      }
     });
     await walkSelected();
   }
@@ -314,7 +335,9 @@ async function mountSession(root, ctx, sessionId) {
       return;
     }
     select(after.set);
-    document.getElementById("set-title").scrollIntoView({ block: "nearest" });
+    // scrolled down (to the targets, say): back to where the set card and the pads start
+    const top = grid.getBoundingClientRect().top;
+    if (top < 0) window.scrollBy(0, top - 8);
   }
 
   const onKey = (e) => {
@@ -327,12 +350,28 @@ async function mountSession(root, ctx, sessionId) {
     else if (e.key === " " && !(document.activeElement instanceof HTMLButtonElement)) { e.preventDefault(); timer.advance(); }
   };
   document.addEventListener("keydown", onKey);
+  // a set timed before a reload (or before leaving the page): back to that set, timer running
+  let kept = null;
+  try {
+    kept = JSON.parse(localStorage.getItem(timerKey) || "null");
+  } catch {
+    kept = null;
+  }
+  const keptSet = kept && protocol.sets.find((x) => x.condition_id === kept.condition_id);
+  const keptFor = (meta.timing.transient_s + meta.timing.rating_window_s) * 1000 + 30 * 60 * 1000;
+  if (closed || !keptSet || !(Date.now() - kept.transientAt < keptFor)) {
+    kept = null;
+    keepRun(null);
+  } else {
+    selected = keptSet.set;
+  }
   if (closed) timer.lock(`This session is ${session.status}: there are no sets left to time.`);
   renderList();
   renderSet();
   pads.setDisabled(closed);
+  if (kept) timer.resume(kept);
   return () => {
-    timer.reset();
+    timer.stop();
     document.removeEventListener("keydown", onKey);
     if (walkStream) {
       walkStream.close();
