@@ -45,7 +45,10 @@ class AppSettings(BaseSettings):
     )
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
-    viewer_port: int = Field(8081, ge=1, le=65535, description="Port of the viser 3D viewer.")
+    viewer_port: int | None = Field(
+        None, ge=1, le=65535,
+        description="Port of the viser 3D viewer; default: GAITLOOP_PORT + 81 (8081 for 8000), so "
+        "a second instance on another port gets its own viewer port too.")
     viewer_enabled: bool = True
     data_dir: Path = Field(Path("var"), description="Writable directory for local state.")
     workers: int = Field(1, ge=1, description="uvicorn worker processes (PostgreSQL only if >1).")
@@ -87,6 +90,8 @@ class AppSettings(BaseSettings):
 
     @model_validator(mode="after")
     def _check(self) -> AppSettings:
+        if self.viewer_port is None:
+            self.viewer_port = self.port + 81 if self.port + 81 <= 65535 else self.port - 81
         if self.workers > 1 and self.is_sqlite:
             raise ConfigError("GAITLOOP_WORKERS > 1 needs PostgreSQL; SQLite runs one process")
         if self.is_sqlite and (self.job_queue == "procrastinate" or self.event_bus == "postgres"):

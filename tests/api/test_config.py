@@ -15,6 +15,17 @@ def test_defaults(monkeypatch: pytest.MonkeyPatch) -> None:
     assert (s.host, s.port, s.viewer_port) == ("127.0.0.1", 8000, 8081)
 
 
+def test_the_viewer_port_follows_the_app_port(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GAITLOOP_VIEWER_PORT", raising=False)
+    monkeypatch.setenv("GAITLOOP_PORT", "9000")
+    assert AppSettings().viewer_port == 9081  # a second instance does not take the first's
+    monkeypatch.setenv("GAITLOOP_VIEWER_PORT", "7000")
+    assert AppSettings().viewer_port == 7000
+    assert AppSettings(port=65500).viewer_port == 7000
+    monkeypatch.delenv("GAITLOOP_VIEWER_PORT")
+    assert AppSettings(port=65500).viewer_port == 65419
+
+
 def test_env_prefix_and_cache(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("GAITLOOP_PORT", "9001")
     assert get_settings().port == 9001
