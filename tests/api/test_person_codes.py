@@ -62,3 +62,19 @@ def test_a_migrated_database_keeps_the_codes_its_exports_showed(blank_database_u
     engine.dispose()
     # the raters were P01 / P02 in exports before; the others follow in id order
     assert numbers == {"ther.a": 1, "ther.b": 2, "admin1": 3, "clin": 4}
+
+
+def test_users_added_in_one_flush_get_distinct_codes(db_session_factory) -> None:  # type: ignore[no-untyped-def]
+    from gaitloop.db.models import User
+
+    with db_session_factory() as db:
+        users = [User(username=f"batch{i}", role="therapist", password_hash="x") for i in range(3)]
+        db.add_all(users)
+        db.flush()
+        numbers = [u.person_number for u in users]
+        later = User(username="batch-later", role="therapist", password_hash="x")
+        db.add(later)
+        db.flush()
+        assert len(set(numbers)) == 3 and later.person_number == max(numbers) + 1
+        assert [u.person_code for u in users] == [f"P{n:02d}" for n in numbers]
+        db.rollback()

@@ -39,13 +39,24 @@ def person_code(number: int) -> str:
     return f"P{number:02d}"
 
 
+_PENDING = "gaitloop_person_numbers_pending"
+
+
 @event.listens_for(User, "before_insert")
 def _assign_person_number(_mapper, connection, user: User) -> None:  # type: ignore[no-untyped-def]
     # Once, at creation, the next free number; it never changes, so exports made before and
-    # after someone new takes part give everyone the same code.
+    # after someone new takes part give everyone the same code. Users inserted in one flush
+    # (one INSERT for several rows) are numbered before any of them is in the table.
     if user.person_number is None:
-        top = connection.execute(select(func.max(User.person_number))).scalar()
-        user.person_number = (top or 0) + 1
+        pending: set[int] = connection.info.setdefault(_PENDING, set())
+        top = connection.execute(select(func.max(User.person_number))).scalar() or 0
+        user.person_number = max(top, max(pending, default=0)) + 1
+        pending.add(user.person_number)
+
+
+@event.listens_for(User, "after_insert")
+def _inserted(_mapper, connection, user: User) -> None:  # type: ignore[no-untyped-def]
+    connection.info.get(_PENDING, set()).discard(user.person_number)
 
 
 class AuthSession(Base):
