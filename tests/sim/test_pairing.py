@@ -73,10 +73,13 @@ def test_compare_command_pairs_two_saved_runs(tmp_path) -> None:
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps({"trials": {"forward": _records([1, 1, None, 2])}}))
     b.write_text(json.dumps({"trials": {"heuristic": _records([None, 1, None, None])}}))
-    res = runner.invoke(app, ["simulate", "compare", str(a), str(b), "--against", "heuristic"])
+    res = runner.invoke(app, ["simulate", "compare", str(a), str(b), "--against", "heuristic",
+                              "--json"])
     assert res.exit_code == 0, res.output
     out = json.loads(res.output)
     assert (out["only_a"], out["only_b"], out["pairs"]) == (2, 0, 4)
+    text = runner.invoke(app, ["simulate", "compare", str(a), str(b), "--against", "heuristic"])
+    assert text.exit_code == 0 and "only_a: 2" in text.output and "{" not in text.output
     # clear one-line errors: unknown strategy, a run without records, a missing file
     res = runner.invoke(app, ["simulate", "compare", str(a), str(b)])
     assert res.exit_code == 2 and "no strategy 'forward'" in res.output

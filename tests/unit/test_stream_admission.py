@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from starlette.exceptions import HTTPException
@@ -11,7 +12,10 @@ from gaitloop.api.sse import RETRY_AFTER_S, StreamAdmission
 
 
 def _run(coro):  # type: ignore[no-untyped-def]
-    return asyncio.run(coro)
+    # in a thread of its own: a browser test earlier in the run may leave an event loop
+    # running in the main thread (Playwright's sync API), where asyncio.run refuses to start
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coro).result()
 
 
 def test_beyond_the_turns_a_connect_waits_briefly_then_is_refused_with_retry_after() -> None:
