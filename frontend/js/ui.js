@@ -1,6 +1,7 @@
 // App-wide feedback: toasts, the connection banner, and a busy wrapper for buttons.
 
 import { describe } from "./api.js";
+import { h } from "./dom.js";
 
 // The toasts stay in a narrow column at the bottom left, in the space the views keep free of
 // controls (app.css, "toasts"); at most two at a time, so the column stays that short.
@@ -46,4 +47,20 @@ export async function busy(button, fn, errorPrefix = "") {
     button.disabled = was;
     button.removeAttribute("aria-busy");
   }
+}
+
+/**
+ * An inline question next to a control, for actions that change what others get: the action
+ * runs only on the confirming button; Cancel (or a second question) takes it back.
+ * @param {HTMLElement} container  where the question appears (appended)
+ */
+export function confirmInline(container, question, yes, onYes, onNo = () => {}) {
+  container.querySelector(".confirm-inline")?.remove();
+  const box = h("div.confirm-inline", { role: "group", "aria-label": question },
+    h("p.small", question),
+    h("div.row", h("button.primary", { type: "button", onclick: () => { box.remove(); onYes(); } }, yes),
+      h("button", { type: "button", onclick: () => { box.remove(); onNo(); } }, "Cancel")));
+  container.append(box);
+  box.querySelector("button").focus();
+  return box;
 }

@@ -47,9 +47,15 @@ def test_researcher_retrains_and_sees_progress_reach_100(app_server, page) -> No
     assert status[0][0] == "ready"
 
     # activate the new version, then the old one again (other tests' trials use the active one)
+    # activating changes what every clinician's next trial uses: it asks first
     page.get_by_role("button", name="Activate v2").click()
+    page.get_by_role("button", name="Cancel").click()
+    assert query(app_server, "SELECT active FROM models WHERE version = 2")[0][0] in (False, 0)
+    page.get_by_role("button", name="Activate v2").click()
+    page.get_by_role("button", name="Activate v2 now").click()
     expect(new).to_contain_text("active")
     page.get_by_role("button", name="Activate v1").click()
+    page.get_by_role("button", name="Activate v1 now").click()
     expect(table.locator('tr[data-version="1"]')).to_contain_text("active")
 
     page.get_by_role("link", name="Evaluation").click()

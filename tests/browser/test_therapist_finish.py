@@ -35,7 +35,13 @@ def test_finish_after_a_warning_about_unrated_sets(app_server, page) -> None:  #
     expect(ask).to_have_attribute("aria-expanded", "true")
     summary = page.get_by_test_id("finish-summary")
     expect(summary).to_contain_text("You have not rated 31 of the 32 sets")
-    page.get_by_role("button", name="Keep rating").click()
+    # the safe choice is the primary one and has the focus; finishing is final
+    keep = page.get_by_test_id("keep-rating")
+    expect(keep).to_be_focused()
+    assert "primary" in (keep.get_attribute("class") or "")
+    assert "primary" not in (page.get_by_role("button", name="Finish with 31 sets unrated")
+                             .get_attribute("class") or "")
+    keep.click()
     expect(summary).to_be_hidden()
     assert _status(app_server, session_id)[0] == "open"  # nothing final yet
 

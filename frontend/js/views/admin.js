@@ -3,7 +3,7 @@
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
 import { fmtTime } from "../meta.js";
-import { busy, toast } from "../ui.js";
+import { busy, confirmInline, toast } from "../ui.js";
 
 const ROLES = ["therapist", "clinician", "researcher", "admin"];
 
@@ -58,7 +58,7 @@ export async function mount(root, ctx) {
       h("tbody", users.map((u) => {
         const self = u.id === ctx.me.id;
         // a role decides what the person may see and change: the change waits for a confirmation
-        const sel = h("select", { "aria-label": `Role of ${u.username}`, disabled: self, onchange: (e) => confirmIn(e.target.closest("td"),
+        const sel = h("select", { "aria-label": `Role of ${u.username}`, disabled: self, onchange: (e) => confirmInline(e.target.closest("td"),
           `Change ${u.username} from ${u.role} to ${e.target.value}? They get what a ${e.target.value} may see and do.`, "Change role",
           () => patch(u, { role: e.target.value }, e.target), () => { e.target.value = u.role; }) },
           ROLES.map((r) => h("option", { value: r, selected: r === u.role }, r)));
@@ -70,17 +70,6 @@ export async function mount(root, ctx) {
           h("td", sel), h("td", toggle), h("td.small", fmtTime(u.created_at)), h("td", reset));
       }))));
   }
-  // An inline question under a control: the action runs only on the confirming button.
-  function confirmIn(cell, question, yes, onYes, onNo = () => {}) {
-    cell.querySelector(".confirm-inline")?.remove();
-    const box = h("div.confirm-inline", { role: "group", "aria-label": question },
-      h("p.small", question),
-      h("div.row", h("button.primary", { type: "button", onclick: () => { box.remove(); onYes(); } }, yes),
-        h("button", { type: "button", onclick: () => { box.remove(); onNo(); } }, "Cancel")));
-    cell.append(box);
-    box.querySelector("button").focus();
-  }
-
   // The way back into an account: a new password, checked by the server's rules; the user is
   // signed out everywhere (PATCH /users/{id} {password}).
   function passwordPanel(u, cell) {

@@ -5,7 +5,7 @@ import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
 import { fmtTime, liveStrategies } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
-import { busy, connectionBanner, toast } from "../ui.js";
+import { busy, confirmInline, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
 
 const HYPER = [
@@ -96,7 +96,12 @@ export async function mount(root, ctx) {
         h("td", m.strategy), h("td.small", fmtTime(m.created_at)),
         h("td.small", keyMetric(m.metrics)),
         h("td", h("div.row", h("button", { type: "button", onclick: () => showDetail(m.id), "aria-label": `Details of v${m.version}` }, "Details"),
-          !m.active && m.status === "ready" ? h("button.primary", { type: "button", "aria-label": `Activate v${m.version}`, onclick: (e) => activate(e.currentTarget, m) }, "Activate") : null)))))));
+          !m.active && m.status === "ready" ? h("button.primary", { type: "button", "aria-label": `Activate v${m.version}`, onclick: (e) => {
+            const button = e.currentTarget;
+            // every clinician's new trials use the active version: ask first
+            confirmInline(button.closest("td"), `Activate v${m.version}? Every new trial, of every clinician, uses it from now on; running trials keep theirs.`,
+              `Activate v${m.version} now`, () => activate(button, m));
+          } }, "Activate") : null)))))));
   }
 
   /** The mean of the training accuracies over phases (or the first number found). */

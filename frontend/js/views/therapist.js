@@ -319,10 +319,14 @@ async function mountSession(root, ctx, sessionId) {
       h("p", { "data-testid": "finish-summary" }, open
         ? `You have not rated ${open} of the ${total} sets. They stay unrated: a finished or aborted session takes no more ratings.`
         : `You rated all ${total} sets. A finished session takes no more ratings.`),
-      h("div.row",
-        h("button.primary", { type: "button", onclick: () => end("finished") }, open ? `Finish with ${open} sets unrated` : "Finish session"),
-        open ? h("button.danger", { type: "button", onclick: () => end("aborted") }, "Abort session") : null,
-        h("button.ghost", { type: "button", onclick: cancel }, "Keep rating")));
+      // with sets unrated the safe choice comes first and is the primary one: finishing is final
+      open ? h("div.row",
+        h("button.primary", { type: "button", onclick: cancel, "data-testid": "keep-rating" }, "Keep rating"),
+        h("button", { type: "button", onclick: () => end("finished") }, `Finish with ${open} sets unrated`),
+        h("button.danger", { type: "button", onclick: () => end("aborted") }, "Abort session"))
+        : h("div.row",
+          h("button.primary", { type: "button", onclick: () => end("finished") }, "Finish session"),
+          h("button.ghost", { type: "button", onclick: cancel }, "Keep rating")));
     finishPanel.hidden = false;
     finishBtn.setAttribute("aria-expanded", "true");
     finishPanel.querySelector("button").focus();
