@@ -164,6 +164,19 @@ def test_tablet_timer_and_pads_in_one_view_reload_cues_and_toasts(app_server, pa
     expect(page.get_by_role("radio", name=re.compile(r"^Heel strike \(HS\): 3"))).to_have_attribute(
         "aria-checked", "true")  # the stored ratings are shown again
 
+    # another tablet (nothing in its browser) resumes the same set's timer from the server
+    other = page.context.browser.new_context(viewport={"width": 1024, "height": 768})
+    try:
+        tablet = other.new_page()
+        sign_in(tablet, app_server, "therapist")
+        tablet.goto(page.url)
+        expect(tablet.get_by_role("heading", name=re.compile(r"^Set 1 of 32"))).to_be_visible()
+        expect(tablet.get_by_test_id("timer-phase")).to_contain_text("Rating window")
+        elsewhere = _seconds_left(tablet)
+        assert after - 10 <= elsewhere <= after, f"another tablet: {after} s here, {elsewhere} s there"
+    finally:
+        other.close()
+
     # the cues toggle is remembered across a reload
     cues.check()
     page.reload()

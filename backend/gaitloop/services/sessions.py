@@ -22,12 +22,14 @@ from gaitloop.services.protocols import PROTOCOLS, deviation_label, plan_protoco
 from gaitloop.services.subjects import bounds_of
 
 __all__ = [
+    "TIMER_PHASES",
     "SessionError",
     "add_condition",
     "check_fixed",
     "condition_snapshot",
     "conditions_of",
     "create_session",
+    "mark_timer",
     "session_snapshot",
     "trial_of",
     "update_session",
@@ -171,6 +173,39 @@ def add_condition(
     db.flush()
     record(db, actor, "condition.create", "condition", cond.id, after=condition_snapshot(cond))
     return cond
+
+
+TIMER_PHASES = ("transient", "rating")
+
+
+def mark_timer(db: Session, actor: Actor, condition: Condition, phase: str) -> Condition:
+    """Record when a set's walk started (``transient``: ``started_at`` now, a restart clears
+    ``steady_at``) or its rating window opened (``rating``: ``steady_at`` now), in the server's
+    clock, so another tablet or a reload resumes the set's timer where it stands.
+
+    Raises SessionError: an unknown phase (422), a closed session or a trial's step (409).
+    """
+    if phase not in TIMER_PHASES:
+        raise SessionError(f"phase must be {' or '.join(TIMER_PHASES)}", "phase")
+    session = db.get(StudySession, condition.session_id)
+    assert session is not None
+    if session.status != "open":
+        raise SessionError(f"session {session.id} is {session.status}", "condition_id", 409)
+    if trial_of(db, session.id) is not None:
+        raise SessionError(f"condition {condition.id} is a trial step; the trial times it",
+                           "condition_id", 409)
+    before = {"started_at": condition.started_at, "steady_at": condition.steady_at}
+    now = utcnow()
+    if phase == "transient":
+        condition.started_at, condition.steady_at = now, None
+    else:
+        condition.started_at = condition.started_at or now
+        condition.steady_at = now
+    db.flush()
+    record(db, actor, "condition.timer", "condition", condition.id, before=before,
+           after={"phase": phase, "started_at": condition.started_at,
+                  "steady_at": condition.steady_at})
+    return condition
 
 
 def update_session(

@@ -101,6 +101,8 @@ async function mountSession(root, ctx, sessionId) {
   let subject;
   try {
     [session, protocol] = await Promise.all([api.get(`/sessions/${sessionId}`), api.get(`/sessions/${sessionId}/protocol`)]);
+    // this tablet's clock minus the server's, to read the server's set timers in local time
+    protocol.clockOffset = Date.now() - Date.parse(protocol.now);
     subject = await api.get(`/subjects/${session.subject_id}`);
   } catch (err) {
     root.append(stateBlock("error", `Session ${sessionId} could not be opened`, describe(err), h("a.button", { href: "#/collect" }, "All subjects")));
@@ -129,12 +131,21 @@ async function mountSession(root, ctx, sessionId) {
   // The running set's timer is kept per session (which set, when it started, when the window
   // opened), so a reload resumes the countdown where it stands instead of starting it again.
   const timerKey = `gaitloop.setTimer.${sessionId}`;
+  let told = null; // the run last reported to the server
   const keepRun = (run) => {
+    const conditionId = run ? protocol.sets.find((x) => x.set === selected).condition_id : null;
     try {
-      if (run) localStorage.setItem(timerKey, JSON.stringify({ ...run, condition_id: protocol.sets.find((x) => x.set === selected).condition_id }));
+      if (run) localStorage.setItem(timerKey, JSON.stringify({ ...run, condition_id: conditionId }));
       else localStorage.removeItem(timerKey);
     } catch {
-      // not kept (private mode): a reload starts the set's timer again
+      // not kept here (private mode): the server's copy below still resumes it
+    }
+    // the server keeps the set's timer too (its own clock), for a reload on another tablet
+    const phase = run ? (run.ratingAt ? "rating" : "transient") : null;
+    const key = run ? `${conditionId}:${phase}:${run.transientAt}` : null;
+    if (phase && key !== told) {
+      told = key;
+      api.post(`/conditions/${conditionId}/timer`, { phase }).catch(() => {});
     }
   };
   const timer = phaseTimer(meta.timing, { onPhase: (phase) => { pads.setDisabled(closed || phase === "transient"); updateSave(); }, onRun: keepRun });
@@ -361,8 +372,15 @@ async function mountSession(root, ctx, sessionId) {
   } catch {
     kept = null;
   }
-  const keptSet = kept && protocol.sets.find((x) => x.condition_id === kept.condition_id);
   const keptFor = (meta.timing.transient_s + meta.timing.rating_window_s) * 1000 + 30 * 60 * 1000;
+  if (!kept) { // nothing kept in this browser: the server's timer of the set started last
+    const local = (iso) => (iso ? Date.parse(iso) + protocol.clockOffset : null);
+    const last = protocol.sets.filter((x) => x.started_at).sort((a, b) => Date.parse(b.started_at) - Date.parse(a.started_at))[0];
+    const windowEnd = last && (local(last.steady_at) ?? local(last.started_at) + meta.timing.transient_s * 1000) + meta.timing.rating_window_s * 1000;
+    // only a set whose rating window is still open: a finished one is no timer to resume
+    if (last && Date.now() < windowEnd) kept = { condition_id: last.condition_id, transientAt: local(last.started_at), ratingAt: local(last.steady_at) };
+  }
+  const keptSet = kept && protocol.sets.find((x) => x.condition_id === kept.condition_id);
   if (closed || !keptSet || !(Date.now() - kept.transientAt < keptFor)) {
     kept = null;
     keepRun(null);

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import datetime
+
 from fastapi import APIRouter, Depends, Query
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -20,10 +22,14 @@ from gaitloop.api.schemas.sessions import (
     SessionIn,
     SessionOut,
     SessionPatch,
+    TimerIn,
+    TimerOut,
 )
+from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, Recording, StudySession
 from gaitloop.services import ratings as rating_service
 from gaitloop.services import sessions as session_service
+from gaitloop.services.auth import aware
 from gaitloop.services.protocols import BWS_BASIS
 from gaitloop.services.sessions import SessionError
 
@@ -164,8 +170,27 @@ def get_protocol(session_id: int, principal: Principal = Depends(reader),
             adjusted=plan.get("adjusted", []), clipped=bool(plan.get("clipped")),
             no_change=bool(plan.get("no_change")), has_recording=c.id in recorded,
             phases_rated=[p for p in codes if p in mine[c.id]], complete=complete,
+            started_at=_iso(c.started_at), steady_at=_iso(c.steady_at),
         ))
     current = next((x for x in sets if not x.complete), None)
     return ProtocolOut(session_id=s.id, protocol=s.protocol, bws_basis=BWS_BASIS,
                        total=len(sets), done=sum(x.complete for x in sets), current=current,
-                       sets=sets)
+                       sets=sets, now=utcnow().isoformat())
+
+
+def _iso(when: datetime | None) -> str | None:
+    return None if when is None else aware(when).isoformat()
+
+
+@router.post("/conditions/{condition_id}/timer", response_model=TimerOut,
+             summary="A set's walk starts, or its rating window opens, now (server clock)")
+def mark_timer(condition_id: int, body: TimerIn, principal: Principal = Depends(writer),
+               db: Session = Depends(get_db, scope="function")) -> TimerOut:
+    """What a reload or another tablet needs to resume the set's timer; audited."""
+    c = get_condition_or_404(db, condition_id)
+    try:
+        session_service.mark_timer(db, principal, c, body.phase)
+    except session_service.SessionError as exc:
+        raise service_error(exc) from None
+    return TimerOut(condition_id=c.id, started_at=_iso(c.started_at), steady_at=_iso(c.steady_at),
+                    now=utcnow().isoformat())

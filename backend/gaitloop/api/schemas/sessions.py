@@ -99,6 +99,10 @@ class ProtocolSetOut(BaseModel):
     has_recording: bool
     phases_rated: list[str] = Field(description="phases the caller has rated")
     complete: bool = Field(description="rated in all four phases (by the caller, if a rater)")
+    started_at: str | None = Field(None, description="the set's walk started (server clock, UTC)")
+    steady_at: str | None = Field(
+        None, description="its rating window opened (server clock, UTC); none: transient_s "
+        "after started_at")
 
 
 class ProtocolOut(BaseModel):
@@ -109,3 +113,16 @@ class ProtocolOut(BaseModel):
     done: int
     current: ProtocolSetOut | None = Field(description="the first set not yet complete")
     sets: list[ProtocolSetOut]
+    now: str = Field(description="the server's clock when it answered (UTC), for the set timers")
+
+
+class TimerIn(BaseModel):
+    phase: Literal["transient", "rating"] = Field(
+        description="transient: the set's walk starts now; rating: its rating window opens now")
+
+
+class TimerOut(BaseModel):
+    condition_id: int
+    started_at: str | None
+    steady_at: str | None
+    now: str
