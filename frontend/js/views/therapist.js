@@ -5,7 +5,7 @@
 import { api, describe, sendReliably } from "../api.js";
 import { clear, h, stateBlock, typingIn } from "../dom.js";
 import { fmtDelta, fmtTime, specOf } from "../meta.js";
-import { toast, toastError } from "../ui.js";
+import { confirmInline, toast, toastError } from "../ui.js";
 import { padsHelp, ratingPads } from "../components/pads.js";
 import { jointPlot } from "../components/plot.js";
 import { LiveStream } from "../events.js";
@@ -230,7 +230,7 @@ async function mountSession(root, ctx, sessionId) {
     progressText.textContent = `${protocol.done} of ${protocol.total} sets rated`;
     listEl.replaceChildren(...protocol.sets.map((set) => h("li", { "aria-current": set.set === selected ? "step" : null, dataset: { set: String(set.set) } },
       h("span.set-no", String(set.set)),
-      h("button.set-btn", { type: "button", onclick: () => select(set.set), "aria-label": `Set ${set.set}: ${describeSet(set)}${set.complete ? ", rated" : ""}` }, describeSet(set)),
+      h("button.set-btn", { type: "button", onclick: (e) => select(set.set, e.currentTarget.closest("li")), "aria-label": `Set ${set.set}: ${describeSet(set)}${set.complete ? ", rated" : ""}` }, describeSet(set)),
       h("span", { class: set.complete ? "done" : "muted", "aria-hidden": "true" }, set.complete ? "✓" : set.phases_rated.length ? "…" : ""))));
     keepCurrentInView();
   }
@@ -252,13 +252,17 @@ async function mountSession(root, ctx, sessionId) {
     setNote.textContent = notes.join(" ");
     targets.update(set.target, { compare: ipg, bounds: subject.safety_bounds, fixedValues: set.target });
     pads.reset();
+    savedValues = {};
     updateSave();
     nextBtn.disabled = !set.complete;
     saveNote.textContent = set.complete ? "You rated this set already; saving again corrects your ratings." : "";
     if (set.phases_rated.length) {
       try {
         const mine = await api.get(`/conditions/${set.condition_id}/ratings`);
-        if (selected === set.set) pads.set(Object.fromEntries(mine.mine.map((r) => [r.phase, r.value])));
+        if (selected === set.set) {
+          savedValues = Object.fromEntries(mine.mine.map((r) => [r.phase, r.value]));
+          pads.set(savedValues);
+        }
         updateSave();
       } catch {
         // the pads stay empty; rating again corrects
@@ -266,7 +270,18 @@ async function mountSession(root, ctx, sessionId) {
     }
   }
 
-  function select(n) {
+  // the pads' values that are stored; anything else on the pads would be lost by leaving the set
+  let savedValues = {};
+  const unsaved = () => Object.entries(pads.values).some(([k, v]) => v !== undefined && v !== null && savedValues[k] !== v);
+
+  // Another set: ratings entered here but not saved are lost, so ask first (in place).
+  function select(n, where = null) {
+    if (n !== selected && unsaved() && !closed) {
+      const here = selected;
+      confirmInline(where || listEl.parentElement, `Your ratings of set ${here} are not saved. Leave them and go to set ${n}?`,
+        `Go to set ${n} without saving`, () => { savedValues = { ...pads.values }; select(n); });
+      return;
+    }
     selected = n;
     timer.reset();
     recUpload.reset();
@@ -299,6 +314,7 @@ async function mountSession(root, ctx, sessionId) {
       return;
     }
     // saved: N works from the moment the note says so, also while the list is re-read
+    savedValues = { ...values };
     saveNote.textContent = `✓ Saved set ${set.set}: HS ${values.HS} · MS ${values.MS} · TO ${values.TO} · MSW ${values.MSW}`;
     updateSave();
     nextBtn.disabled = false;
