@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from fastapi.testclient import TestClient
 
@@ -52,7 +54,9 @@ def test_a_full_disk_is_reported_by_health_and_writes_say_so(tmp_path) -> None: 
     mount.mkdir()
     done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=6m", "tmpfs", str(mount)],
                           capture_output=True, text=True, check=False)
-    if done.returncode != 0:
+    if done.returncode != 0:  # CI runs as root: there the test must run, not skip
+        if os.environ.get("CI"):
+            pytest.fail(f"cannot mount a tmpfs: {done.stderr.strip()}")
         pytest.skip(f"cannot mount a tmpfs here (needs root): {done.stderr.strip()}")
     try:
         url = f"sqlite:///{mount / 'gaitloop.db'}"

@@ -188,7 +188,6 @@ time.sleep(300)
 """
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill-9", "term"])
 def test_the_worker_dies_with_its_app(
     db_url: str, factory: sessionmaker[Session], tmp_path: Path, sig: signal.Signals
@@ -278,12 +277,16 @@ def test_an_export_whose_worker_died_mid_store_keeps_no_file(
 # --- PostgreSQL: procrastinate's stalled jobs ----------------------------------------------------
 
 @pytest.fixture
-def pg_queue_url(migrated_engine, postgres_server_url: str | None) -> Iterator[str]:  # type: ignore[no-untyped-def]
+def pg_queue_url(postgres_server_url: str | None) -> Iterator[str]:
     """The migrated PostgreSQL test database (the job queue's tables included), for a test that
     commits for real (procrastinate uses connections of its own, outside the rolled-back test
-    transaction); it removes what it wrote."""
-    if postgres_server_url is None or migrated_engine.dialect.name != "postgresql":
-        pytest.skip("needs PostgreSQL")
+    transaction); it removes what it wrote. Not parametrised over SQLite: it exists only on
+    PostgreSQL (``.ci/run`` sets GAITLOOP_TEST_DATABASE_URL, so there it always runs)."""
+    if postgres_server_url is None:
+        pytest.skip("needs PostgreSQL: set GAITLOOP_TEST_DATABASE_URL")
+    from gaitloop.db import migrate
+
+    migrate.upgrade(postgres_server_url)
     yield postgres_server_url
 
 

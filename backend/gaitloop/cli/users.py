@@ -18,6 +18,13 @@ def _session():  # type: ignore[no-untyped-def]
     return engine, make_session_factory(engine)
 
 
+def _password_from_stdin(password_stdin: bool) -> str:
+    """The password's first line from stdin; never a command-line argument (shell history)."""
+    if not password_stdin:
+        raise typer.BadParameter("pass --password-stdin and pipe the password in")
+    return sys.stdin.readline().rstrip("\r\n")
+
+
 @app.command()
 def create(
     username: str = typer.Option(..., help="Login name (lower case)."),
@@ -30,9 +37,7 @@ def create(
     """Create a user. The password is read from stdin (never from the command line)."""
     from gaitloop.services.accounts import AccountError, create_user
 
-    if not password_stdin:
-        raise typer.BadParameter("pass --password-stdin and pipe the password in")
-    password = sys.stdin.readline().rstrip("\r\n")
+    password = _password_from_stdin(password_stdin)
     engine, factory = _session()
     try:
         with factory.begin() as session:
@@ -85,9 +90,7 @@ def set_password(
     from gaitloop.services.audit import NamedActor
     from gaitloop.services.users import update_user
 
-    if not password_stdin:
-        raise typer.BadParameter("pass --password-stdin and pipe the password in")
-    password = sys.stdin.readline().rstrip("\r\n")
+    password = _password_from_stdin(password_stdin)
     engine, factory = _session()
     try:
         with factory.begin() as session:
