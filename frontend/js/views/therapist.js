@@ -313,8 +313,12 @@ async function mountSession(root, ctx, sessionId) {
       updateSave();
       return;
     }
-    // saved: N works from the moment the note says so, also while the list is re-read
+    // saved: N works from the moment the note says so, also while the list is re-read; the set
+    // counts as rated at once (the server confirmed all four phases), so "Finish session…"
+    // pressed before the re-read arrives does not count it as unrated
     savedValues = { ...values };
+    set.complete = true;
+    set.phases_rated = meta.phases.map((p) => p.code);
     saveNote.textContent = `✓ Saved set ${set.set}: HS ${values.HS} · MS ${values.MS} · TO ${values.TO} · MSW ${values.MSW}`;
     updateSave();
     nextBtn.disabled = false;
