@@ -34,7 +34,9 @@ export async function request(method, path, body) {
   let res;
   try {
     res = await fetch(BASE + path, {
-      method, headers, credentials: "same-origin",
+      method,
+      headers,
+      credentials: "same-origin",
       body: body === undefined ? undefined : JSON.stringify(body),
     });
   } catch (err) {
@@ -49,8 +51,12 @@ export async function request(method, path, body) {
   }
   if (!res.ok) {
     const e = data?.error || {};
-    const err = new ApiError(res.status, e.code || `http_${res.status}`,
-      e.message || `The server answered ${res.status} ${res.statusText}`, e.field || null);
+    const err = new ApiError(
+      res.status,
+      e.code || `http_${res.status}`,
+      e.message || `The server answered ${res.status} ${res.statusText}`,
+      e.field || null,
+    );
     if (res.status === 401 && path !== "/auth/login") onUnauthorized(err);
     throw err;
   }

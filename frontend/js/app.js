@@ -23,7 +23,9 @@ let unmount = null;
 let mountedKey = null;
 
 function routesFor(role) {
-  return Object.entries(ROUTES).filter(([, r]) => r.roles.includes(role)).map(([k]) => k);
+  return Object.entries(ROUTES)
+    .filter(([, r]) => r.roles.includes(role))
+    .map(([k]) => k);
 }
 
 export function navigate(hash) {
@@ -64,10 +66,17 @@ async function route() {
   teardown();
   const def = ROUTES[name];
   if (!def || !allowed.includes(name)) {
-    clear(root, stateBlock("error", "This view is not available to you",
-      def ? `${def.title} is for ${def.roles.map((r) => ROLE_NAMES[r]).join(", ")}; you are signed in as ${ROLE_NAMES[ctx.me.role] || ctx.me.role}.`
-        : "There is no such page.",
-      allowed.length ? h("a.button", { href: `#/${allowed[0]}` }, `Go to ${ROUTES[allowed[0]].title}`) : null));
+    clear(
+      root,
+      stateBlock(
+        "error",
+        "This view is not available to you",
+        def
+          ? `${def.title} is for ${def.roles.map((r) => ROLE_NAMES[r]).join(", ")}; you are signed in as ${ROLE_NAMES[ctx.me.role] || ctx.me.role}.`
+          : "There is no such page.",
+        allowed.length ? h("a.button", { href: `#/${allowed[0]}` }, `Go to ${ROUTES[allowed[0]].title}`) : null,
+      ),
+    );
     return;
   }
   mountedKey = key;
@@ -80,22 +89,48 @@ async function route() {
     unmount = (await mod.mount(root, ctx, params)) || null;
   } catch (err) {
     console.error(err);
-    clear(root, stateBlock("error", `${def.title} could not be shown`, describe(err),
-      h("button", { type: "button", onclick: () => { mountedKey = null; route(); } }, "Try again")));
+    clear(
+      root,
+      stateBlock(
+        "error",
+        `${def.title} could not be shown`,
+        describe(err),
+        h(
+          "button",
+          {
+            type: "button",
+            onclick: () => {
+              mountedKey = null;
+              route();
+            },
+          },
+          "Try again",
+        ),
+      ),
+    );
   }
 }
 
 function renderNav(active) {
   const nav = document.getElementById("nav");
-  const links = routesFor(ctx.me.role).map((name) => h("a.nav-link", {
-    href: `#/${name}`, "aria-current": name === active ? "page" : null,
-  }, ROUTES[name].title));
+  const links = routesFor(ctx.me.role).map((name) =>
+    h(
+      "a.nav-link",
+      {
+        href: `#/${name}`,
+        "aria-current": name === active ? "page" : null,
+      },
+      ROUTES[name].title,
+    ),
+  );
   clear(nav, links);
   const who = document.getElementById("who");
-  clear(who,
+  clear(
+    who,
     h("span.who-name", { "data-testid": "who-name" }, ctx.me.display_name || ctx.me.username),
     h("span.role-badge", { "data-testid": "who-role" }, ROLE_NAMES[ctx.me.role] || ctx.me.role),
-    h("button.ghost", { type: "button", onclick: signOut }, "Sign out"));
+    h("button.ghost", { type: "button", onclick: signOut }, "Sign out"),
+  );
 }
 
 function showNoViews() {
@@ -121,7 +156,13 @@ async function showSignIn(message = "") {
   clear(document.getElementById("who"));
   const { mount } = await import("./views/signin.js");
   clear(root);
-  mount(root, { message, onSignedIn: (user) => { ctx.me = user; route(); } });
+  mount(root, {
+    message,
+    onSignedIn: (user) => {
+      ctx.me = user;
+      route();
+    },
+  });
 }
 
 async function checkHealth() {
@@ -149,8 +190,15 @@ async function boot() {
   try {
     ctx.meta = await loadMeta();
   } catch (err) {
-    clear(root, stateBlock("error", "The server's reference data could not be loaded", describe(err),
-      h("button", { type: "button", onclick: () => location.reload() }, "Reload")));
+    clear(
+      root,
+      stateBlock(
+        "error",
+        "The server's reference data could not be loaded",
+        describe(err),
+        h("button", { type: "button", onclick: () => location.reload() }, "Reload"),
+      ),
+    );
     return;
   }
   try {

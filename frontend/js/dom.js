@@ -59,10 +59,17 @@ export function svg(tag, attrs = {}, ...children) {
 /** A designed empty / loading / error block. kind: "empty" | "loading" | "error". */
 export function stateBlock(kind, title, detail = "", ...actions) {
   const icon = { empty: "○", loading: "…", error: "!" }[kind] || "";
-  return h(`div.state.state-${kind}`, { role: kind === "error" ? "alert" : "status" },
+  return h(
+    `div.state.state-${kind}`,
+    { role: kind === "error" ? "alert" : "status" },
     h("span.state-icon", { "aria-hidden": "true" }, icon),
-    h("div.state-text", h("strong", title), detail ? h("p", detail) : null,
-      actions.length ? h("div.state-actions", actions) : null));
+    h(
+      "div.state-text",
+      h("strong", title),
+      detail ? h("p", detail) : null,
+      actions.length ? h("div.state-actions", actions) : null,
+    ),
+  );
 }
 
 /** A random id usable as an idempotency key (works outside secure contexts too). */

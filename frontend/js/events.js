@@ -78,7 +78,10 @@ export class LiveStream {
     const headers = { Accept: "text/event-stream" };
     if (this.lastId !== null) headers["Last-Event-ID"] = this.lastId;
     const res = await fetch(api.url(this.path), {
-      headers, credentials: "same-origin", cache: "no-store", signal: abort.signal,
+      headers,
+      credentials: "same-origin",
+      cache: "no-store",
+      signal: abort.signal,
     });
     if (!res.ok || !res.body) {
       res.body?.cancel().catch(() => {});
@@ -107,7 +110,8 @@ export class LiveStream {
         const line = raw.endsWith("\r") ? raw.slice(0, -1) : raw;
         if (line === "") {
           if (id !== null) this.lastId = id; // the last event id, kept across events without one
-          if (data.length && this.kinds.has(kind || "message")) this.dispatch(kind || "message", data.join("\n"), abort);
+          if (data.length && this.kinds.has(kind || "message"))
+            this.dispatch(kind || "message", data.join("\n"), abort);
           kind = "";
           data = [];
           id = null;
@@ -147,10 +151,13 @@ export class LiveStream {
   scheduleReopen(retryAfter = null) {
     clearTimeout(this.retry);
     this.failures += 1;
-    this.retry = setTimeout(() => {
-      if (navigator.onLine !== false) this.open();
-      else this.scheduleReopen();
-    }, reconnectDelay(this.failures, retryAfter));
+    this.retry = setTimeout(
+      () => {
+        if (navigator.onLine !== false) this.open();
+        else this.scheduleReopen();
+      },
+      reconnectDelay(this.failures, retryAfter),
+    );
   }
 
   /** The connection is gone (offline, or dropped on purpose): close it and come back later. */

@@ -5,7 +5,11 @@ import { api } from "./api.js";
 let cached = null;
 
 export async function loadMeta() {
-  if (!cached) cached = api.get("/meta").catch((err) => { cached = null; throw err; });
+  if (!cached)
+    cached = api.get("/meta").catch((err) => {
+      cached = null;
+      throw err;
+    });
   return cached;
 }
 
@@ -26,8 +30,7 @@ export function strategyLabel(meta, name) {
  * stopped because the model predicted no further improvement ("converged"). */
 export function stopReason(meta, code) {
   const reasons = meta.stop_reasons || [];
-  return reasons.find((r) => r.code === (code || "converged"))
-    || { code, headline: `Stop: ${code}`, explanation: "" };
+  return reasons.find((r) => r.code === (code || "converged")) || { code, headline: `Stop: ${code}`, explanation: "" };
 }
 
 /** The one-line meaning of a trial event kind, or "" when the server does not list it. */
@@ -44,7 +47,7 @@ export function fmtValue(spec, value) {
   if (value === null || value === undefined || Number.isNaN(Number(value))) return "–";
   const digits = spec ? spec.decimals : 2;
   const text = Number(value).toFixed(digits).replace("-", "−");
-  return text + (spec ? UNIT_SUFFIX[spec.unit] ?? ` ${spec.unit}` : "");
+  return text + (spec ? (UNIT_SUFFIX[spec.unit] ?? ` ${spec.unit}`) : "");
 }
 
 /** A signed difference: "+6°", "−0.5 km/h". */

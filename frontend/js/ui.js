@@ -56,10 +56,36 @@ export async function busy(button, fn, errorPrefix = "") {
  */
 export function confirmInline(container, question, yes, onYes, onNo = () => {}) {
   container.querySelector(".confirm-inline")?.remove();
-  const box = h("div.confirm-inline", { role: "group", "aria-label": question },
+  const box = h(
+    "div.confirm-inline",
+    { role: "group", "aria-label": question },
     h("p.small", question),
-    h("div.row", h("button.primary", { type: "button", onclick: () => { box.remove(); onYes(); } }, yes),
-      h("button", { type: "button", onclick: () => { box.remove(); onNo(); } }, "Cancel")));
+    h(
+      "div.row",
+      h(
+        "button.primary",
+        {
+          type: "button",
+          onclick: () => {
+            box.remove();
+            onYes();
+          },
+        },
+        yes,
+      ),
+      h(
+        "button",
+        {
+          type: "button",
+          onclick: () => {
+            box.remove();
+            onNo();
+          },
+        },
+        "Cancel",
+      ),
+    ),
+  );
   container.append(box);
   box.querySelector("button").focus();
   return box;

@@ -6,7 +6,18 @@ const SAYS_STATUS = new Set(["queued", "started", "running", "done", "succeeded"
 
 export function jobProgress() {
   const bar = h("div");
-  const meter = h("div.progress", { role: "progressbar", "aria-label": "Job progress", "aria-valuemin": 0, "aria-valuemax": 100, "aria-valuenow": 0, "data-testid": "job-progress" }, bar);
+  const meter = h(
+    "div.progress",
+    {
+      role: "progressbar",
+      "aria-label": "Job progress",
+      "aria-valuemin": 0,
+      "aria-valuemax": 100,
+      "aria-valuenow": 0,
+      "data-testid": "job-progress",
+    },
+    bar,
+  );
   const text = h("p", { "aria-live": "polite", "data-testid": "job-text" });
   const el = h("div.stack.job", { hidden: true }, meter, text);
   return {
@@ -17,7 +28,8 @@ export function jobProgress() {
       bar.style.width = `${pct}%`;
       meter.setAttribute("aria-valuenow", String(pct));
       meter.setAttribute("aria-valuetext", `${pct} % — ${job.status}`);
-      const what = { queued: "Queued", running: "Running", succeeded: "Done", failed: "Failed" }[job.status] || job.status;
+      const what =
+        { queued: "Queued", running: "Running", succeeded: "Done", failed: "Failed" }[job.status] || job.status;
       // the server's lifecycle messages (services/jobs.py: "queued", "started", "done", "failed")
       // only repeat the status ("Done · 100 % · done"); a progress message ("loading training data") is shown
       const message = job.message && !SAYS_STATUS.has(job.message.trim().toLowerCase()) ? job.message : "";

@@ -18,17 +18,31 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
   const buttons = {};
   const meaning = Object.fromEntries(meta.ratings.map((r) => [r.value, r.meaning]));
   const rows = meta.phases.map((p) => {
-    buttons[p.code] = meta.ratings.map((r, i) => h("button.pad", {
-      type: "button", role: "radio", "aria-checked": "false", id: `${idPrefix}-${p.code}-${r.value}`,
-      dataset: { phase: p.code, value: String(r.value) },
-      onclick: () => choose(p.code, r.value),
-    }, // the name comes from the content ("Heel strike (HS): 2 — Safe, not entirely physiological"),
-    // so it contains the visible number and meaning (WCAG 2.5.3 Label in Name)
-    h("span.sr-only", `${p.label} (${p.code}): `), h("span.pad-value", String(r.value)), h("span.sr-only", "—"),
-    h("span.pad-meaning", meaning[r.value]),
-    h("span.pad-key", { "aria-hidden": "true" }, `key ${PAD_KEYS[p.code][i].toUpperCase()}`)));
-    return h("div.pad-row", { role: "radiogroup", "aria-label": `${p.label} (${p.code})` },
-      h("div.pad-phase", { "aria-hidden": "true" }, p.code, h("small", p.label)), buttons[p.code]);
+    buttons[p.code] = meta.ratings.map((r, i) =>
+      h(
+        "button.pad",
+        {
+          type: "button",
+          role: "radio",
+          "aria-checked": "false",
+          id: `${idPrefix}-${p.code}-${r.value}`,
+          dataset: { phase: p.code, value: String(r.value) },
+          onclick: () => choose(p.code, r.value),
+        }, // the name comes from the content ("Heel strike (HS): 2 — Safe, not entirely physiological"),
+        // so it contains the visible number and meaning (WCAG 2.5.3 Label in Name)
+        h("span.sr-only", `${p.label} (${p.code}): `),
+        h("span.pad-value", String(r.value)),
+        h("span.sr-only", "—"),
+        h("span.pad-meaning", meaning[r.value]),
+        h("span.pad-key", { "aria-hidden": "true" }, `key ${PAD_KEYS[p.code][i].toUpperCase()}`),
+      ),
+    );
+    return h(
+      "div.pad-row",
+      { role: "radiogroup", "aria-label": `${p.label} (${p.code})` },
+      h("div.pad-phase", { "aria-hidden": "true" }, p.code, h("small", p.label)),
+      buttons[p.code],
+    );
   });
   const el = h(`div.pads${compact ? ".pads-compact" : ""}`, rows);
 
@@ -76,6 +90,16 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
 }
 
 export function padsHelp() {
-  return h("p.kbd-help", "Keys: ",
-    Object.entries(PAD_KEYS).map(([code, keys]) => h("span", ` ${code} `, keys.map((k) => h("kbd", k.toUpperCase())), " ")));
+  return h(
+    "p.kbd-help",
+    "Keys: ",
+    Object.entries(PAD_KEYS).map(([code, keys]) =>
+      h(
+        "span",
+        ` ${code} `,
+        keys.map((k) => h("kbd", k.toUpperCase())),
+        " ",
+      ),
+    ),
+  );
 }

@@ -70,26 +70,61 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
   const num = h("span.big-num", { role: "timer", "aria-label": "Seconds left", "data-testid": "timer-seconds" }, "–");
   const label = h("span.timer-phase", { "aria-live": "polite", "data-testid": "timer-phase" }, LABEL.idle);
   const bar = h("div");
-  const progress = h("div.progress", { role: "progressbar", "aria-label": "Time in this phase", "aria-valuemin": 0, "aria-valuemax": 100, "aria-valuenow": 0 }, bar);
+  const progress = h(
+    "div.progress",
+    {
+      role: "progressbar",
+      "aria-label": "Time in this phase",
+      "aria-valuemin": 0,
+      "aria-valuemax": 100,
+      "aria-valuenow": 0,
+    },
+    bar,
+  );
   // A click with the pointer (detail > 0) hands the keyboard back to the page: the pad keys,
   // Enter (save) and Space then work as documented instead of pressing this button again
   // ("Restart set" would throw the rating window away). Keyboard activation keeps the focus.
-  const startBtn = h("button.primary.big", { type: "button", onclick: (e) => { advance(); if (e.detail > 0) startBtn.blur(); } }, `Start set (${timing.transient_s} s transient)`);
+  const startBtn = h(
+    "button.primary.big",
+    {
+      type: "button",
+      onclick: (e) => {
+        advance();
+        if (e.detail > 0) startBtn.blur();
+      },
+    },
+    `Start set (${timing.transient_s} s transient)`,
+  );
   const el = h("div.timer-box", h("div.timer", num, h("div.timer-mid", label, progress), startBtn));
 
   let cues = storedCues();
-  const cueBox = h("input", { type: "checkbox", id: "timer-cues", checked: cues, "aria-describedby": "timer-cues-note",
+  const cueBox = h("input", {
+    type: "checkbox",
+    id: "timer-cues",
+    checked: cues,
+    "aria-describedby": "timer-cues-note",
     onchange: () => {
       cues = cueBox.checked;
-      try { localStorage.setItem(CUES_KEY, cues ? "on" : "off"); } catch { /* not kept: private mode */ }
+      try {
+        localStorage.setItem(CUES_KEY, cues ? "on" : "off");
+      } catch {
+        /* not kept: private mode */
+      }
       if (cues) beep(880, 0.08); // the tick is the user's gesture that lets the page sound later
       // ticked with the pointer: the keys go back to the pads (a focused box takes Space itself)
       if (!cueBox.matches(":focus-visible")) cueBox.blur();
-    } });
+    },
+  });
   /** The "Cues" toggle, for the view to place near the timer. */
-  const cueToggle = h("div.cue-toggle",
+  const cueToggle = h(
+    "div.cue-toggle",
     h("label.row", { for: "timer-cues" }, cueBox, "Cues"),
-    h("span.sr-only", { id: "timer-cues-note" }, "A beep and a vibration when the rating window starts and when it ends"));
+    h(
+      "span.sr-only",
+      { id: "timer-cues-note" },
+      "A beep and a vibration when the rating window starts and when it ends",
+    ),
+  );
 
   let phase = "idle";
   let began = 0;
@@ -113,7 +148,12 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
     phase = p;
     el.className = `timer-box timer-${p}`;
     label.textContent = lockedBecause || LABEL[p];
-    startBtn.textContent = { idle: `Start set (${timing.transient_s} s transient)`, transient: "Skip transient", rating: "Restart set", over: "Restart set" }[p];
+    startBtn.textContent = {
+      idle: `Start set (${timing.transient_s} s transient)`,
+      transient: "Skip transient",
+      rating: "Restart set",
+      over: "Restart set",
+    }[p];
     startBtn.disabled = Boolean(lockedBecause);
     startBtn.title = lockedBecause;
     if (live && cues && was !== p) {
@@ -172,8 +212,12 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
     el,
     cueToggle,
     advance,
-    get phase() { return phase; },
-    get cues() { return cues; },
+    get phase() {
+      return phase;
+    },
+    get cues() {
+      return cues;
+    },
     /** Back to idle; the run is dropped (onRun(null)). */
     reset() {
       stop();

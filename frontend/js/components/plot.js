@@ -18,12 +18,25 @@ const Y_MAX = 80;
  * @param emptyText  what the empty state says before any signal arrives
  * @returns {{el, push(measurement), clear(), setEmpty(title, detail)}}
  */
-export function jointPlot(meta, { title = "Joint angles over the gait cycle", emptyTitle = "Waiting for the device's signals…", emptyDetail = "" } = {}) {
-  const canvas = h("canvas", { role: "img", "aria-label": `${title}: hip and knee angles, left and right, in degrees, against the gait index` });
+export function jointPlot(
+  meta,
+  {
+    title = "Joint angles over the gait cycle",
+    emptyTitle = "Waiting for the device's signals…",
+    emptyDetail = "",
+  } = {},
+) {
+  const canvas = h("canvas", {
+    role: "img",
+    "aria-label": `${title}: hip and knee angles, left and right, in degrees, against the gait index`,
+  });
   const status = h("p.small.muted", { "data-testid": "plot-status" }, "");
   const empty = h("div.plot-empty", stateBlock("empty", emptyTitle, emptyDetail));
-  const legend = h("div.legend", { "aria-hidden": "true" },
-    TRACES.map((t) => h(`span${t.dash.length ? ".dashed" : ""}`, { style: `--c:${t.color}` }, t.label)));
+  const legend = h(
+    "div.legend",
+    { "aria-hidden": "true" },
+    TRACES.map((t) => h(`span${t.dash.length ? ".dashed" : ""}`, { style: `--c:${t.color}` }, t.label)),
+  );
   const el = h("div.plot", legend, empty, canvas, status);
   canvas.hidden = true;
 

@@ -34,15 +34,39 @@ export function settingsEditor(meta, base = {}, { bounds = {}, idPrefix = "set",
   for (const spec of meta.settings) {
     const [lo, hi] = limits(spec);
     const out = typed(spec)
-      ? h("input", { id: `${idPrefix}-${spec.key}`, type: "number", inputmode: "decimal", step: String(spec.resolution), min: String(lo), max: String(hi), "aria-label": `${spec.label} (${spec.unit})`, onchange: (ev) => enter(spec, ev.target) })
+      ? h("input", {
+          id: `${idPrefix}-${spec.key}`,
+          type: "number",
+          inputmode: "decimal",
+          step: String(spec.resolution),
+          min: String(lo),
+          max: String(hi),
+          "aria-label": `${spec.label} (${spec.unit})`,
+          onchange: (ev) => enter(spec, ev.target),
+        })
       : h("output", { id: `${idPrefix}-${spec.key}`, "aria-live": "off" });
     const by = fmtValue(spec, spec.input_step);
-    const minus = h("button", { type: "button", "aria-label": `Decrease ${spec.label} by ${by}`, onclick: () => bump(spec, -1) }, "−");
-    const plus = h("button", { type: "button", "aria-label": `Increase ${spec.label} by ${by}`, onclick: () => bump(spec, 1) }, "+");
-    const note = typed(spec) ? `${fmtRange({ ...spec, lo, hi })} · type it or step ${by}` : `${fmtRange({ ...spec, lo, hi })} · step ${by}`;
-    const row = h("div.stepper", { role: "group", "aria-label": spec.label, dataset: { key: spec.key } },
+    const minus = h(
+      "button",
+      { type: "button", "aria-label": `Decrease ${spec.label} by ${by}`, onclick: () => bump(spec, -1) },
+      "−",
+    );
+    const plus = h(
+      "button",
+      { type: "button", "aria-label": `Increase ${spec.label} by ${by}`, onclick: () => bump(spec, 1) },
+      "+",
+    );
+    const note = typed(spec)
+      ? `${fmtRange({ ...spec, lo, hi })} · type it or step ${by}`
+      : `${fmtRange({ ...spec, lo, hi })} · step ${by}`;
+    const row = h(
+      "div.stepper",
+      { role: "group", "aria-label": spec.label, dataset: { key: spec.key } },
       h("span", h("strong", spec.label), h("br"), h("span.small.muted", note)),
-      minus, out, plus);
+      minus,
+      out,
+      plus,
+    );
     rows[spec.key] = { row, out, minus, plus };
     el.append(row);
   }
@@ -80,7 +104,10 @@ export function settingsEditor(meta, base = {}, { bounds = {}, idPrefix = "set",
       paint();
     },
     values: () => ({ ...now }),
-    changed: () => Object.fromEntries(meta.settings.filter((s) => Math.abs(now[s.key] - start[s.key]) > 1e-9).map((s) => [s.key, now[s.key]])),
+    changed: () =>
+      Object.fromEntries(
+        meta.settings.filter((s) => Math.abs(now[s.key] - start[s.key]) > 1e-9).map((s) => [s.key, now[s.key]]),
+      ),
   };
   api.set(base);
   return api;

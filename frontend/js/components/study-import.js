@@ -18,7 +18,10 @@ const plural = (n, one, many = `${one}s`) => `${n} ${n === 1 ? one : many}`;
 
 /** "NAME=USERNAME, …" as the server reads it; the first malformed item, or null. */
 export function badRaterItem(text) {
-  for (const item of text.split(",").map((p) => p.trim()).filter(Boolean)) {
+  for (const item of text
+    .split(",")
+    .map((p) => p.trim())
+    .filter(Boolean)) {
     const [name, ...rest] = item.split("=");
     if (!rest.length || !name.trim() || !rest.join("=").trim()) return item;
   }
@@ -45,10 +48,28 @@ export function outcome(imp) {
 }
 
 function dataTable(testid, caption, head, rows) {
-  return h("table", { "data-testid": testid },
+  return h(
+    "table",
+    { "data-testid": testid },
     h("caption", caption),
-    h("thead", h("tr", head.map((t) => h("th", { scope: "col" }, t)))),
-    h("tbody", rows.map(([first, ...rest]) => h("tr", h("th", { scope: "row" }, String(first)), rest.map((c) => h("td", String(c)))))));
+    h(
+      "thead",
+      h(
+        "tr",
+        head.map((t) => h("th", { scope: "col" }, t)),
+      ),
+    ),
+    h(
+      "tbody",
+      rows.map(([first, ...rest]) =>
+        h(
+          "tr",
+          h("th", { scope: "row" }, String(first)),
+          rest.map((c) => h("td", String(c))),
+        ),
+      ),
+    ),
+  );
 }
 
 /** POST the zip as the request body; the import (202) or an ApiError. */
@@ -58,7 +79,9 @@ async function sendZip(file, raters) {
   let res;
   try {
     res = await fetch(api.url(`/study/imports?${q}`), {
-      method: "POST", credentials: "same-origin", body: file,
+      method: "POST",
+      credentials: "same-origin",
+      body: file,
       headers: { "Content-Type": "application/zip", Accept: "application/json", "X-CSRF-Token": csrfToken() },
     });
   } catch {
@@ -67,22 +90,47 @@ async function sendZip(file, raters) {
   const data = await res.json().catch(() => null);
   if (res.ok) return data;
   const e = data?.error || {};
-  throw new ApiError(res.status, e.code || `http_${res.status}`, e.message || `The server answered ${res.status}`, e.field || null);
+  throw new ApiError(
+    res.status,
+    e.code || `http_${res.status}`,
+    e.message || `The server answered ${res.status}`,
+    e.field || null,
+  );
 }
 
 /** The "Import a study" card; returns { el, close() } (close ends the job's stream). */
 export function studyImport() {
-  const file = h("input", { type: "file", id: "imp-file", name: "zip", accept: ".zip,application/zip", "data-testid": "import-file" });
-  const raters = h("input", { id: "imp-raters", name: "raters", autocomplete: "off", spellcheck: "false",
-    placeholder: "e.g. T1=anna.m, T2=ben.k", "data-testid": "import-raters" });
+  const file = h("input", {
+    type: "file",
+    id: "imp-file",
+    name: "zip",
+    accept: ".zip,application/zip",
+    "data-testid": "import-file",
+  });
+  const raters = h("input", {
+    id: "imp-raters",
+    name: "raters",
+    autocomplete: "off",
+    spellcheck: "false",
+    placeholder: "e.g. T1=anna.m, T2=ben.k",
+    "data-testid": "import-raters",
+  });
   const start = h("button.primary", { type: "submit", "data-testid": "import-start" }, "Import…");
   const error = h("p.form-error", { role: "alert", "data-testid": "import-error" });
   const note = h("p.small", { "aria-live": "polite", "data-testid": "import-note" });
   const question = h("p", { id: "imp-confirm-text" });
-  const yes = h("button.primary", { type: "button", "data-testid": "import-confirm", onclick: () => upload() }, "Import");
+  const yes = h(
+    "button.primary",
+    { type: "button", "data-testid": "import-confirm", onclick: () => upload() },
+    "Import",
+  );
   const no = h("button", { type: "button", "data-testid": "import-cancel", onclick: () => cancel() }, "Cancel");
-  const confirmBox = h("div.import-confirm", { hidden: true, role: "group", "aria-labelledby": "imp-confirm-text", "data-testid": "import-confirm-box" },
-    question, h("div.row", yes, no));
+  const confirmBox = h(
+    "div.import-confirm",
+    { hidden: true, role: "group", "aria-labelledby": "imp-confirm-text", "data-testid": "import-confirm-box" },
+    question,
+    h("div.row", yes, no),
+  );
   const progress = jobProgress();
   const meter = progress.el.querySelector('[role="progressbar"]');
   meter.setAttribute("aria-label", "Import progress"); // the export's bar on this page is "Job progress"
@@ -93,16 +141,48 @@ export function studyImport() {
   let stream = null;
   let chosen = null;
 
-  const form = h("form.stack", { "aria-label": "Import a study", novalidate: true, onsubmit: (e) => { e.preventDefault(); ask(); } },
-    h("div.import-fields",
-      field("Study zip", file, "manifest.csv (at the top or in one folder) and the recording files it names, or a data package exported by gaitloop with signal files."),
-      field("Raters who have accounts (optional)", raters, "NAME=USERNAME, comma separated: a rater named in the manifest's rating columns who has an account here. Other raters must be pseudonymous codes (e.g. T1); they become rater codes nobody signs in as.")),
-    h("div.row", start));
+  const form = h(
+    "form.stack",
+    {
+      "aria-label": "Import a study",
+      novalidate: true,
+      onsubmit: (e) => {
+        e.preventDefault();
+        ask();
+      },
+    },
+    h(
+      "div.import-fields",
+      field(
+        "Study zip",
+        file,
+        "manifest.csv (at the top or in one folder) and the recording files it names, or a data package exported by gaitloop with signal files.",
+      ),
+      field(
+        "Raters who have accounts (optional)",
+        raters,
+        "NAME=USERNAME, comma separated: a rater named in the manifest's rating columns who has an account here. Other raters must be pseudonymous codes (e.g. T1); they become rater codes nobody signs in as.",
+      ),
+    ),
+    h("div.row", start),
+  );
 
-  const el = h("section.card.stack.study-import", { "aria-labelledby": "imp-title", "data-testid": "import-card" },
+  const el = h(
+    "section.card.stack.study-import",
+    { "aria-labelledby": "imp-title", "data-testid": "import-card" },
     h("h2", { id: "imp-title" }, "Import a study"),
-    h("p.small.muted", "Bring a study collected elsewhere into the database: a zip holding manifest.csv (one row per condition: subject, session, settings, recording file, each rater's four ratings; columns in docs/study-import.md) and the recording files it names. All or nothing: every problem is listed by row and column and nothing is stored; the same zip again changes nothing. Command line: gaitloop import study --manifest manifest.csv."),
-    form, error, confirmBox, note, progress.el, result, list);
+    h(
+      "p.small.muted",
+      "Bring a study collected elsewhere into the database: a zip holding manifest.csv (one row per condition: subject, session, settings, recording file, each rater's four ratings; columns in docs/study-import.md) and the recording files it names. All or nothing: every problem is listed by row and column and nothing is stored; the same zip again changes nothing. Command line: gaitloop import study --manifest manifest.csv.",
+    ),
+    form,
+    error,
+    confirmBox,
+    note,
+    progress.el,
+    result,
+    list,
+  );
 
   function fail(message, control = null) {
     error.textContent = message;
@@ -117,8 +197,10 @@ export function studyImport() {
     fail("");
     const f = file.files[0];
     if (!f) return fail("Choose the study's zip file.", file);
-    if (!/\.zip$/i.test(f.name)) return fail(`${f.name} is not a .zip file; put manifest.csv and the recordings into a zip.`, file);
-    if (f.size > MAX_BYTES) return fail(`${f.name} is larger than the server takes (${MAX_BYTES / 2 ** 20} MiB).`, file);
+    if (!/\.zip$/i.test(f.name))
+      return fail(`${f.name} is not a .zip file; put manifest.csv and the recordings into a zip.`, file);
+    if (f.size > MAX_BYTES)
+      return fail(`${f.name} is larger than the server takes (${MAX_BYTES / 2 ** 20} MiB).`, file);
     const bad = badRaterItem(raters.value);
     if (bad) return fail(`Raters: "${bad}" is not NAME=USERNAME; write e.g. T1=anna.m, T2=ben.k.`, raters);
     chosen = f;
@@ -142,7 +224,14 @@ export function studyImport() {
     note.textContent = `Uploading ${f.name} (${(f.size / 2 ** 20).toFixed(1)} MiB)…`;
     let imp;
     try {
-      imp = await sendZip(f, raters.value.split(",").map((p) => p.trim()).filter(Boolean).join(","));
+      imp = await sendZip(
+        f,
+        raters.value
+          .split(",")
+          .map((p) => p.trim())
+          .filter(Boolean)
+          .join(","),
+      );
     } catch (err) {
       note.textContent = "";
       start.disabled = false;
@@ -156,13 +245,19 @@ export function studyImport() {
   function follow(imp) {
     stream?.close();
     if (imp.job) progress.update(imp.job);
-    stream = new LiveStream(`/jobs/${imp.job.id}/events`, ["state", "job_progress"], (kind, job) => {
-      progress.update(job);
-      if (!DONE.has(job.status)) return;
-      stream.close();
-      connectionBanner("import", false);
-      finished(imp.id);
-    }, (status) => connectionBanner("import", status === CONNECTION.lost, "Connection lost — reconnecting to the import job…"));
+    stream = new LiveStream(
+      `/jobs/${imp.job.id}/events`,
+      ["state", "job_progress"],
+      (kind, job) => {
+        progress.update(job);
+        if (!DONE.has(job.status)) return;
+        stream.close();
+        connectionBanner("import", false);
+        finished(imp.id);
+      },
+      (status) =>
+        connectionBanner("import", status === CONNECTION.lost, "Connection lost — reconnecting to the import job…"),
+    );
   }
 
   async function finished(id) {
@@ -183,16 +278,33 @@ export function studyImport() {
     const line = outcome(imp);
     const refused = imp.status === "refused" || imp.status === "failed";
     if (refused) {
-      fail(`${line}. ${imp.status === "failed" ? "Try again; if it fails again, tell the study's administrator." : "Correct the manifest or the files and import again."}`);
+      fail(
+        `${line}. ${imp.status === "failed" ? "Try again; if it fails again, tell the study's administrator." : "Correct the manifest or the files and import again."}`,
+      );
     }
     // by row (problems of the whole file first); the server lists them by the check that found them
-    const rows = [...(imp.problems || [])].sort((a, b) => (a.row ?? 0) - (b.row ?? 0))
+    const rows = [...(imp.problems || [])]
+      .sort((a, b) => (a.row ?? 0) - (b.row ?? 0))
       .map((p) => [p.row ?? "–", p.column ?? "–", p.message]);
-    const raterLine = Object.entries(imp.summary?.raters || {}).map(([name, user]) => `${name} → ${user}`).join(", ");
-    clear(result,
+    const raterLine = Object.entries(imp.summary?.raters || {})
+      .map(([name, user]) => `${name} → ${user}`)
+      .join(", ");
+    clear(
+      result,
       refused ? null : h("p.import-outcome", { "data-testid": "import-outcome" }, `${line}.`),
       raterLine ? h("p.small.muted", `Raters: ${raterLine}.`) : null,
-      rows.length ? h("div.table-scroll", dataTable("import-problems", `Problems in ${imp.filename} (row 1 is the header)`, ["Row", "Column", "Problem"], rows)) : null);
+      rows.length
+        ? h(
+            "div.table-scroll",
+            dataTable(
+              "import-problems",
+              `Problems in ${imp.filename} (row 1 is the header)`,
+              ["Row", "Column", "Problem"],
+              rows,
+            ),
+          )
+        : null,
+    );
   }
 
   async function loadList({ resume = false } = {}) {
@@ -203,10 +315,26 @@ export function studyImport() {
       clear(list, h("p.small.muted", `Earlier imports could not be listed: ${describe(err)}`));
       return;
     }
-    clear(list, imports.length
-      ? h("div.table-scroll", dataTable("import-table", "Earlier imports, newest first", ["Import", "File", "Status", "When", "What"],
-        imports.map((i) => [`#${i.id}`, i.filename, i.status, fmtTime(i.finished_at || i.created_at), outcome(i)])))
-      : h("p.small.muted", "No study imported yet."));
+    clear(
+      list,
+      imports.length
+        ? h(
+            "div.table-scroll",
+            dataTable(
+              "import-table",
+              "Earlier imports, newest first",
+              ["Import", "File", "Status", "When", "What"],
+              imports.map((i) => [
+                `#${i.id}`,
+                i.filename,
+                i.status,
+                fmtTime(i.finished_at || i.created_at),
+                outcome(i),
+              ]),
+            ),
+          )
+        : h("p.small.muted", "No study imported yet."),
+    );
     // back on the page while the newest import still runs (a reload, another tab): follow it
     const latest = imports[0];
     if (resume && latest?.job && !DONE.has(latest.job.status) && !stream) {

@@ -42,52 +42,161 @@ export function timeline(meta) {
     const parts = [];
     const entries = [];
     for (let v = 4; v <= 12; v += 2) {
-      parts.push(svg("line", { x1: PAD.l, x2: W - PAD.r, y1: y(v), y2: y(v), stroke: v === 12 ? "#009e73" : "#e3e5e8", "stroke-dasharray": v === 12 ? "4 4" : null }));
-      parts.push(svg("text", { x: PAD.l - 10, y: y(v) + 5, "text-anchor": "end", "font-size": 15, fill: "#4f5660" }, String(v)));
+      parts.push(
+        svg("line", {
+          x1: PAD.l,
+          x2: W - PAD.r,
+          y1: y(v),
+          y2: y(v),
+          stroke: v === 12 ? "#009e73" : "#e3e5e8",
+          "stroke-dasharray": v === 12 ? "4 4" : null,
+        }),
+      );
+      parts.push(
+        svg("text", { x: PAD.l - 10, y: y(v) + 5, "text-anchor": "end", "font-size": 15, fill: "#4f5660" }, String(v)),
+      );
     }
-    parts.push(svg("text", { x: 14, y: PAD.t + (baseY - PAD.t) / 2, transform: `rotate(-90 14 ${PAD.t + (baseY - PAD.t) / 2})`, "text-anchor": "middle", "font-size": 14, fill: "#4f5660" }, "sum of ratings"));
+    parts.push(
+      svg(
+        "text",
+        {
+          x: 14,
+          y: PAD.t + (baseY - PAD.t) / 2,
+          transform: `rotate(-90 14 ${PAD.t + (baseY - PAD.t) / 2})`,
+          "text-anchor": "middle",
+          "font-size": 14,
+          fill: "#4f5660",
+        },
+        "sum of ratings",
+      ),
+    );
     parts.push(svg("line", { x1: PAD.l, x2: W - PAD.r, y1: baseY, y2: baseY, stroke: "#1b1f24" }));
     for (let i = 0; i < n; i += 1) {
-      parts.push(svg("text", { x: x(i), y: baseY + 18, "text-anchor": "middle", "font-size": 13, fill: "#4f5660" }, String(i)));
+      parts.push(
+        svg("text", { x: x(i), y: baseY + 18, "text-anchor": "middle", "font-size": 13, fill: "#4f5660" }, String(i)),
+      );
     }
-    parts.push(svg("text", { x: W - PAD.r, y: H - 4, "text-anchor": "end", "font-size": 13, fill: "#4f5660" }, "adaptations →"));
+    parts.push(
+      svg("text", { x: W - PAD.r, y: H - 4, "text-anchor": "end", "font-size": 13, fill: "#4f5660" }, "adaptations →"),
+    );
     const rated = steps.filter((s) => s.ratings_sum !== null && s.ratings_sum !== undefined);
     if (rated.length > 1) {
-      parts.push(svg("polyline", { points: rated.map((s) => `${x(s.index)},${y(s.ratings_sum)}`).join(" "), fill: "none", stroke: "#1b1f24", "stroke-width": 2 }));
+      parts.push(
+        svg("polyline", {
+          points: rated.map((s) => `${x(s.index)},${y(s.ratings_sum)}`).join(" "),
+          fill: "none",
+          stroke: "#1b1f24",
+          "stroke-width": 2,
+        }),
+      );
     }
     for (const s of steps) {
       const hasSum = s.ratings_sum !== null && s.ratings_sum !== undefined;
       const cy = hasSum ? y(s.ratings_sum) : baseY - 8;
-      const bits = [`after ${s.index} adaptation${s.index === 1 ? "" : "s"}: ${hasSum ? `sum of ratings ${s.ratings_sum}` : "not rated"}`];
+      const bits = [
+        `after ${s.index} adaptation${s.index === 1 ? "" : "s"}: ${hasSum ? `sum of ratings ${s.ratings_sum}` : "not rated"}`,
+      ];
       if (hasSum) {
-        parts.push(svg("circle", { cx: x(s.index), cy, r: 8, fill: "#1b1f24", class: "tl-point", "data-step": s.index, "data-sum": s.ratings_sum },
-          svg("title", {}, `Step ${s.index}: sum ${s.ratings_sum}`)));
+        parts.push(
+          svg(
+            "circle",
+            {
+              cx: x(s.index),
+              cy,
+              r: 8,
+              fill: "#1b1f24",
+              class: "tl-point",
+              "data-step": s.index,
+              "data-sum": s.ratings_sum,
+            },
+            svg("title", {}, `Step ${s.index}: sum ${s.ratings_sum}`),
+          ),
+        );
       }
       if (s.therapist_physiological) {
-        parts.push(svg("rect", { x: x(s.index) - 14, y: cy - 14, width: 28, height: 28, fill: "none", stroke: "#0072b2", "stroke-width": 3, class: "tl-square", "data-step": s.index },
-          svg("title", {}, "Therapist: physiological gait reached")));
+        parts.push(
+          svg(
+            "rect",
+            {
+              x: x(s.index) - 14,
+              y: cy - 14,
+              width: 28,
+              height: 28,
+              fill: "none",
+              stroke: "#0072b2",
+              "stroke-width": 3,
+              class: "tl-square",
+              "data-step": s.index,
+            },
+            svg("title", {}, "Therapist: physiological gait reached"),
+          ),
+        );
         bits.push("therapist: physiological (square)");
       }
       if (s.algorithm_stop) {
         const why = stopReason(meta, s.recommendation?.reason);
         const cx = x(s.index);
         const top = cy - 30;
-        parts.push(svg("polygon", { points: `${cx},${top - 11} ${cx + 11},${top} ${cx},${top + 11} ${cx - 11},${top}`, fill: "#cc79a7", stroke: "#1b1f24", "stroke-width": 1.5, class: "tl-diamond", "data-step": s.index },
-          svg("title", {}, `Algorithm: ${why.headline}`)));
+        parts.push(
+          svg(
+            "polygon",
+            {
+              points: `${cx},${top - 11} ${cx + 11},${top} ${cx},${top + 11} ${cx - 11},${top}`,
+              fill: "#cc79a7",
+              stroke: "#1b1f24",
+              "stroke-width": 1.5,
+              class: "tl-diamond",
+              "data-step": s.index,
+            },
+            svg("title", {}, `Algorithm: ${why.headline}`),
+          ),
+        );
         bits.push(`algorithm: ${why.headline} (diamond)`);
       }
       const ax = s.applied_change ? x(s.index + 0.5) : x(s.index);
       if (s.applied_change) {
         const lab = changeLabel(meta, s.applied_change);
         const own = s.applied_change.source === "clinician";
-        parts.push(svg("text", { x: ax, y: baseY + 42, "text-anchor": "middle", "font-size": 16, "font-weight": 700, fill: "#1b1f24", class: "tl-change", "data-step": s.index, "font-style": own ? "italic" : null },
-          lab.short + (own ? "*" : ""), svg("title", {}, (own ? "Clinician's own change: " : "Applied: ") + lab.long)));
+        parts.push(
+          svg(
+            "text",
+            {
+              x: ax,
+              y: baseY + 42,
+              "text-anchor": "middle",
+              "font-size": 16,
+              "font-weight": 700,
+              fill: "#1b1f24",
+              class: "tl-change",
+              "data-step": s.index,
+              "font-style": own ? "italic" : null,
+            },
+            lab.short + (own ? "*" : ""),
+            svg("title", {}, (own ? "Clinician's own change: " : "Applied: ") + lab.long),
+          ),
+        );
         bits.push(`then ${own ? "own change" : "applied"} ${lab.long}`);
       }
       if (s.response && ANSWER[s.response]) {
         const a = ANSWER[s.response];
-        parts.push(svg("text", { x: ax, y: baseY + 68, "text-anchor": "middle", "font-size": 22, "font-weight": 900, fill: a.color, class: "tl-answer", "data-step": s.index, "data-answer": s.response },
-          a.sym, svg("title", {}, `Response to the recommendation: ${a.word}`)));
+        parts.push(
+          svg(
+            "text",
+            {
+              x: ax,
+              y: baseY + 68,
+              "text-anchor": "middle",
+              "font-size": 22,
+              "font-weight": 900,
+              fill: a.color,
+              class: "tl-answer",
+              "data-step": s.index,
+              "data-answer": s.response,
+            },
+            a.sym,
+            svg("title", {}, `Response to the recommendation: ${a.word}`),
+          ),
+        );
         bits.push(`response ${a.word} (${a.sym})`);
       }
       entries.push(h("li", { "data-step": s.index }, bits.join("; ")));
@@ -95,15 +204,35 @@ export function timeline(meta) {
     const legendY = 16;
     const lx = PAD.l;
     const legend = [
-      svg("circle", { cx: lx + 6, cy: legendY - 5, r: 6, fill: "#1b1f24" }), svg("text", { x: lx + 18, y: legendY, "font-size": 13 }, "sum of ratings"),
-      svg("rect", { x: lx + 130, y: legendY - 12, width: 14, height: 14, fill: "none", stroke: "#0072b2", "stroke-width": 2.5 }), svg("text", { x: lx + 150, y: legendY, "font-size": 13 }, "therapist: physiological gait"),
-      svg("polygon", { points: `${lx + 348},${legendY - 13} ${lx + 356},${legendY - 5} ${lx + 348},${legendY + 3} ${lx + 340},${legendY - 5}`, fill: "#cc79a7", stroke: "#1b1f24" }), svg("text", { x: lx + 364, y: legendY, "font-size": 13 }, "algorithm: stop"),
+      svg("circle", { cx: lx + 6, cy: legendY - 5, r: 6, fill: "#1b1f24" }),
+      svg("text", { x: lx + 18, y: legendY, "font-size": 13 }, "sum of ratings"),
+      svg("rect", {
+        x: lx + 130,
+        y: legendY - 12,
+        width: 14,
+        height: 14,
+        fill: "none",
+        stroke: "#0072b2",
+        "stroke-width": 2.5,
+      }),
+      svg("text", { x: lx + 150, y: legendY, "font-size": 13 }, "therapist: physiological gait"),
+      svg("polygon", {
+        points: `${lx + 348},${legendY - 13} ${lx + 356},${legendY - 5} ${lx + 348},${legendY + 3} ${lx + 340},${legendY - 5}`,
+        fill: "#cc79a7",
+        stroke: "#1b1f24",
+      }),
+      svg("text", { x: lx + 364, y: legendY, "font-size": 13 }, "algorithm: stop"),
       svg("text", { x: lx + 480, y: legendY, "font-size": 13 }, "✓ ✗ ? answer · s3↑ change · * own change"),
     ];
     const summary = rated.length
       ? `Trial timeline: ${rated.length} rated step${rated.length === 1 ? "" : "s"}, latest sum ${rated[rated.length - 1].ratings_sum} of 12.`
       : "Trial timeline: no ratings yet.";
-    const chart = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": summary, "data-testid": "timeline-svg" }, legend, parts);
+    const chart = svg(
+      "svg",
+      { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": summary, "data-testid": "timeline-svg" },
+      legend,
+      parts,
+    );
     list.replaceChildren(...entries);
     el.replaceChildren(chart, list);
   }
