@@ -40,6 +40,7 @@ bench: $(VENV)/.dev-installed
 
 lint: $(VENV)/.dev-installed
 	$(BIN)/ruff check backend tests bench
+	$(BIN)/lint-imports
 
 lock: | $(UV)
 	$(UV) lock

@@ -148,8 +148,9 @@ def real_study(data: str | None):  # type: ignore[no-untyped-def]
 
     if data:
         return _load_dataset(Path(data))
-    from gaitloop.services.tidy import write_tidy
-    from gaitloop.sim.study import simulate_study, study_tables
+    from gaitloop.formats.simulated_study import study_tables
+    from gaitloop.formats.tidy import write_tidy
+    from gaitloop.sim.study import simulate_study
 
     out = Path(tempfile.mkdtemp(prefix="bench_core_study_"))
     write_tidy(out, study_tables(simulate_study(16, 0, 2)))

@@ -32,8 +32,8 @@ def main() -> None:
     args = ap.parse_args()
 
     from gaitloop.db.engine import make_engine, make_session_factory, read_only
-    from gaitloop.services import exports
-    from gaitloop.services.study import StudyFilter
+    from gaitloop.exports import study_export as exports
+    from gaitloop.exports.study_tables import StudyFilter
 
     engine = make_engine(args.database)
     factory = make_session_factory(engine)
@@ -49,8 +49,8 @@ def main() -> None:
         out = {"size_bytes": len(data), "n_signals": len(tables.recordings)}
     else:
         from gaitloop.db.models import Job, StudyExport
-        from gaitloop.services import jobs
-        from gaitloop.services.export_jobs import create_export
+        from gaitloop.exports.export_job import create_export
+        from gaitloop.runtime import jobs
 
         class _NoRunner:
             def submit(self, job_id: int) -> None: ...
@@ -71,7 +71,7 @@ def main() -> None:
         if exp is not None:  # what the download route streams: every chunk, checksum checked
             import hashlib
 
-            from gaitloop.services.export_store import iter_chunks
+            from gaitloop.exports.export_store import iter_chunks
 
             t1 = time.perf_counter()
             digest = hashlib.sha256()

@@ -85,11 +85,11 @@ def _timed_cli(*args: str) -> tuple[float, str]:
 def _timed_api(url: str, data: bytes) -> float:
     from fastapi.testclient import TestClient
 
+    from gaitloop.accounts.users import create_user
     from gaitloop.api.app import create_app
     from gaitloop.config import AppSettings
     from gaitloop.db.engine import make_session_factory
-    from gaitloop.services.accounts import create_user
-    from gaitloop.services.jobs import execute
+    from gaitloop.runtime.jobs import execute
 
     api = create_app(AppSettings(database_url=url, secret_key="bench-" + "x" * 40))
     factory = make_session_factory(api.state.engine)

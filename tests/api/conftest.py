@@ -21,9 +21,9 @@ from fastapi.testclient import TestClient
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
+from gaitloop.accounts.users import create_user
 from gaitloop.api import create_app
 from gaitloop.config import AppSettings
-from gaitloop.services.accounts import create_user
 
 PASSWORD = "correct-horse-battery"
 API = "/api/v1"
@@ -42,12 +42,12 @@ class SignedIn:
 def _fast_password_hashing(monkeypatch: pytest.MonkeyPatch) -> None:
     """Real argon2id, with the cheapest parameters: hashing dominates API test time otherwise.
 
-    Production parameters are the library's defaults (``services.accounts``); hashes record
+    Production parameters are the library's defaults (``gaitloop.accounts.users``); hashes record
     their own parameters, so verification works either way.
     """
     from argon2 import PasswordHasher
 
-    from gaitloop.services import accounts
+    from gaitloop.accounts import users as accounts
 
     monkeypatch.setattr(
         accounts, "_hasher", PasswordHasher(time_cost=1, memory_cost=1024, parallelism=1)

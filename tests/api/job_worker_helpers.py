@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gaitloop.services import jobs
+from gaitloop.runtime import jobs
 
 KIND = "test_block"
 

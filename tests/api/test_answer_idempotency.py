@@ -13,7 +13,7 @@ from sqlalchemy import func, select
 from gaitloop.db import migrate
 from gaitloop.db.engine import make_engine, make_session_factory
 from gaitloop.db.models import AuditEntry, StudySession, Subject, Trial, TrialStep, User
-from gaitloop.services.trials import TrialError, respond
+from gaitloop.trials.actions import TrialError, respond
 
 SETTINGS = {"hip_rom": 41.0, "hip_offset": 3.0, "knee_rom": 50.0, "knee_offset": 2.0,
             "speed": 2.0, "orthosis_speed": 0.6, "bws": 25.0}

@@ -7,9 +7,9 @@ from datetime import timedelta
 from fastapi.testclient import TestClient
 from sqlalchemy import select, update
 
+from gaitloop.accounts.sign_in import LoginLimits, hash_token
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import AuditEntry, AuthSession
-from gaitloop.services.auth import LoginLimits, hash_token
 from tests.api.conftest import API, PASSWORD, sign_in
 
 

@@ -11,7 +11,7 @@ import pytest
 from sqlalchemy import select
 
 from gaitloop.db.models import AuditEntry, ChannelMap, Recording
-from gaitloop.services.channel_maps import ChannelMapNotFound, channel_map_by_name
+from gaitloop.study.channel_maps import ChannelMapNotFound, channel_map_by_name
 from tests.api.conftest import API, IPG, new_session, new_subject
 from tests.api.recording_helpers import assert_same_features
 

@@ -53,9 +53,9 @@ def test_db_upgrade_and_users(tmp_path: Path) -> None:
     assert nobody.returncode == 2 and "no account named" in nobody.stderr
     from sqlalchemy import select
 
+    from gaitloop.accounts.users import verify_password
     from gaitloop.db import make_engine, make_session_factory
     from gaitloop.db.models import User
-    from gaitloop.services.accounts import verify_password
 
     engine = make_engine(env["GAITLOOP_DATABASE_URL"])
     with make_session_factory(engine)() as db:

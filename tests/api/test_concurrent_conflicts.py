@@ -7,10 +7,10 @@ import threading
 
 from fastapi.testclient import TestClient
 
+from gaitloop.accounts.users import create_user
 from gaitloop.api.app import create_app
 from gaitloop.config import AppSettings
 from gaitloop.db import migrate
-from gaitloop.services.accounts import create_user
 from tests.api.conftest import API, PASSWORD
 
 

@@ -8,8 +8,8 @@ import json
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from gaitloop.services import events
-from gaitloop.services.pg_bus import MAX_PAYLOAD, pack_ephemeral
+from gaitloop.runtime import events
+from gaitloop.runtime.pg_bus import MAX_PAYLOAD, pack_ephemeral
 from tests.fresh_loop import run_async
 
 

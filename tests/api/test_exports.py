@@ -16,10 +16,10 @@ from fastapi import FastAPI
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from gaitloop.api.routes import study as study_routes
 from gaitloop.db.models import AuditEntry, Job, Recording, StudyExport, StudyExportChunk
-from gaitloop.services import export_store
-from gaitloop.services.export_jobs import run_export_job
+from gaitloop.exports import export_store
+from gaitloop.exports import study_endpoints as study_routes
+from gaitloop.exports.export_job import run_export_job
 from tests.api.conftest import API
 from tests.api.test_study import DeferredRunner
 from tests.research.builders import build_study

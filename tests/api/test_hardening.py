@@ -9,8 +9,8 @@ import zipfile
 
 import pytest
 
-from gaitloop.services.export_csv import neutralise, restore
-from gaitloop.services.imports import read_package
+from gaitloop.formats.tables_csv import neutralise, restore
+from gaitloop.study.package_import import read_package
 from tests.api.conftest import API, IPG, new_session, new_subject
 
 # ---------------------------------------------------------------------------------------------

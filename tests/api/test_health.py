@@ -62,7 +62,7 @@ def test_a_full_disk_is_reported_by_health_and_writes_say_so(tmp_path) -> None: 
         url = f"sqlite:///{mount / 'gaitloop.db'}"
         migrate.upgrade(url)
         app = create_app(AppSettings(database_url=url, data_dir=mount, secret_key="k" * 40))
-        from gaitloop.services.accounts import create_user
+        from gaitloop.accounts.users import create_user
 
         with app.state.session_factory.begin() as db:
             create_user(db, username="clin.disk", role="clinician", password=PASSWORD)

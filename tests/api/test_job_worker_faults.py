@@ -22,8 +22,9 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.db import migrate
 from gaitloop.db.engine import make_engine, make_session_factory
 from gaitloop.db.models import Job, StudyExport, StudyExportChunk
-from gaitloop.services import export_jobs, jobs
-from gaitloop.services.study import parse_filter
+from gaitloop.exports import export_job as export_jobs
+from gaitloop.exports.study_tables import parse_filter
+from gaitloop.runtime import jobs
 from tests.api import job_worker_helpers as helpers
 from tests.api.job_worker_helpers import wait_for
 
@@ -175,7 +176,7 @@ def test_close_ends_the_worker_and_fails_its_job(
 _PARENT = """
 import sys, time
 from gaitloop.db.engine import make_engine, make_session_factory
-from gaitloop.services import jobs
+from gaitloop.runtime import jobs
 from tests.api import job_worker_helpers as helpers
 
 url, where = sys.argv[1], sys.argv[2]
@@ -294,7 +295,7 @@ def _remove_jobs(factory: sessionmaker[Session], ids: list[int]) -> None:
     from sqlalchemy import delete, text
 
     from gaitloop.db.models import Event
-    from gaitloop.services import events
+    from gaitloop.runtime import events
 
     with factory.begin() as db:
         db.execute(text("DELETE FROM procrastinate_jobs WHERE task_name = :t"
@@ -309,7 +310,7 @@ def test_procrastinate_stalled_jobs_are_failed_retried_or_deferred_again(pg_queu
     from datetime import timedelta
 
     from gaitloop.db.base import utcnow
-    from gaitloop.services import job_queue
+    from gaitloop.runtime import job_queue
 
     engine = make_engine(pg_queue_url)
     factory = make_session_factory(engine)

@@ -13,9 +13,9 @@ from fastapi.testclient import TestClient
 from pydantic import ValidationError
 from starlette.requests import Request
 
-from gaitloop.api.routes.auth import client_address
+from gaitloop.accounts.sign_in import LoginLimits
+from gaitloop.accounts.sign_in_endpoints import client_address
 from gaitloop.config import AppSettings
-from gaitloop.services.auth import LoginLimits
 from tests.api.conftest import API, PASSWORD
 from tests.conftest import LiveServer
 

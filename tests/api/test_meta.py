@@ -7,7 +7,7 @@ from fastapi.testclient import TestClient
 from gaitloop.core import protocol
 from gaitloop.core.protocol import SCENARIOS
 from gaitloop.core.settings import SETTING_KEYS
-from gaitloop.services.events import EPHEMERAL_KINDS, TRIAL_EVENT_KINDS
+from gaitloop.runtime.events import EPHEMERAL_KINDS, TRIAL_EVENT_KINDS
 
 API = "/api/v1"
 

@@ -19,14 +19,11 @@ from gaitloop.db.base import utcnow
 from gaitloop.db.engine import make_engine, make_session_factory, read_only
 from gaitloop.db.models import AuditEntry, Condition, Event, ModelVersion, Subject, TrialStep
 from gaitloop.db.models import Recording as RecordingRow
-from gaitloop.services import events
-from gaitloop.services.recording_store import (
-    RecordingWriter,
-    decode_recording,
-    report_lost_recordings,
-)
-from gaitloop.services.trial_engine import TrialEngine
-from gaitloop.services.trials import StartRequest, start_trial
+from gaitloop.formats.recording_blob import decode_recording
+from gaitloop.runtime import events
+from gaitloop.runtime.recording_writer import RecordingWriter, report_lost_recordings
+from gaitloop.trials.actions import StartRequest, start_trial
+from gaitloop.trials.engine import TrialEngine
 
 SETTINGS = {"hip_rom": 41, "hip_offset": 3, "knee_rom": 56, "knee_offset": 3, "speed": 2.0,
             "orthosis_speed": 0.55, "bws": 25}

@@ -12,8 +12,8 @@ import asyncio
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from gaitloop.api.sse import stream_events, table_rows
-from gaitloop.services import events
+from gaitloop.runtime import events
+from gaitloop.web.sse import stream_events, table_rows
 from tests.fresh_loop import run_async
 
 FLOOD_PER_TURN = 4  # plot samples offered per event-loop turn: more than one is drained

@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core import agreement as ag
 from gaitloop.core.trials import StepRecord, TrialRecord, table7
-from gaitloop.services.jobs import execute
+from gaitloop.runtime.jobs import execute
 from tests.api.conftest import API
 from tests.research.builders import build_study
 

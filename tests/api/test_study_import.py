@@ -19,9 +19,9 @@ from gaitloop.db.models import (
     Subject,
     User,
 )
-from gaitloop.services.audit import NamedActor
-from gaitloop.services.study_import import StudyImportError, import_study
-from gaitloop.services.study_sources import source_from_path
+from gaitloop.runtime.audit import NamedActor
+from gaitloop.study.import_sources import source_from_path
+from gaitloop.study.manifest_import import StudyImportError, import_study
 from tests.api.conftest import API
 from tests.api.study_manifest_helpers import (
     SETTINGS,

@@ -13,8 +13,8 @@ import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.core.features import extract_features
+from gaitloop.learning.datasets import load_training_data
 from gaitloop.library import SETTING_KEYS, SETTINGS, Dataset, train
-from gaitloop.services.datasets import load_training_data
 from tests.api.conftest import API
 from tests.api.study_manifest_helpers import PHASES, write_study, zip_folder
 from tests.api.test_study import DeferredRunner

@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.core.settings import SETTING_KEYS
 from gaitloop.core.trials import ROW_KEYS
 from gaitloop.db.models import StudySession, Subject, Trial, TrialStep
-from gaitloop.services.study import study_table7
+from gaitloop.exports.study_tables import study_table7
 from gaitloop.sim.baselines import HeuristicRecommender, OracleRecommender
 from gaitloop.sim.protocols import SCENARIOS
 from gaitloop.sim.subjects import sample_subjects

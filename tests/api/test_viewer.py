@@ -18,9 +18,9 @@ import zstandard
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session, sessionmaker
 
+from gaitloop.api.viewer_feed import DbViewerFeed
 from gaitloop.db.models import ModelVersion, Recording, TrialStep
-from gaitloop.services import events
-from gaitloop.services.viewer_feed import DbViewerFeed
+from gaitloop.runtime import events
 from gaitloop.viz.demo import DemoFeed, demo_model, measurement_payload
 from gaitloop.viz.viewer import TrialViewer, viewer_url
 from tests.api.conftest import API, new_subject
@@ -119,7 +119,7 @@ def test_db_feed_hands_over_domain_objects(
     # a measurement and its recommendation arrive
     model, features = demo_model()
     from gaitloop.core.settings import as_array
-    from gaitloop.services.feature_store import _matrix_to_dict
+    from gaitloop.formats.feature_json import _matrix_to_dict
 
     rec = model.recommend(features, as_array(view.settings)).to_dict()
     with db_session_factory() as db:

@@ -1,6 +1,6 @@
 """The job progress line (components/job-progress.js) said the status twice — "Done · 100 % ·
 done" — because the server's lifecycle messages ("queued", "started", "done", "failed",
-services/jobs.py) were appended to the status word; it shows the message only when it adds
+runtime/jobs.py) were appended to the status word; it shows the message only when it adds
 something (a progress message such as "loading training data", or the error)."""
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from gaitloop.services import events
+from gaitloop.runtime import events
 from gaitloop.viz.demo import DemoFeed, Walker
 from gaitloop.viz.viewer import TrialViewer, viewer_url
 from tests.browser.conftest import IMAGES

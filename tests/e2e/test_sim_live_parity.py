@@ -77,7 +77,7 @@ class _Captured:
         self.inner, self.name, self.given = inner, inner.name, []
 
     def recommend(self, ctx: Any) -> Any:
-        from gaitloop.services.recommenders import json_safe
+        from gaitloop.trials.recommenders import json_safe
 
         rec = self.inner.recommend(ctx)
         self.given.append(json_safe(rec.to_dict()))
@@ -88,10 +88,10 @@ def _simulated(db_url: str, tid: int, strategy: str,
                seed: int) -> tuple[list[tuple[Any, ...]], list[dict]]:
     """``run_trial`` on the live trial's subject, stored model, scenario and device seed."""
     from gaitloop.db.models import ModelVersion, StudySession, Subject, Trial
-    from gaitloop.services.recommenders import recommender_for
-    from gaitloop.services.virtual_device import body_seed, virtual_body
+    from gaitloop.runtime.virtual_device import body_seed, virtual_body
     from gaitloop.sim.protocols import SCENARIOS
     from gaitloop.sim.trials import run_trial
+    from gaitloop.trials.recommenders import recommender_for
 
     engine = sa.create_engine(db_url)
     try:
@@ -114,7 +114,7 @@ def _live(server: LiveServer, strategy: str,
     """The same trial through the API, with a scripted rater playing the virtual therapist."""
     from gaitloop.core.phases import PHASES
     from gaitloop.core.settings import as_array
-    from gaitloop.services.virtual_device import virtual_body
+    from gaitloop.runtime.virtual_device import virtual_body
     from gaitloop.sim.trial_therapist import TrialTherapist
 
     clin, ther = signed_in(server, "clinician"), signed_in(server, "therapist")

@@ -28,7 +28,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from gaitloop.api.auth import SESSION_COOKIE
+from gaitloop.accounts.dependencies import SESSION_COOKIE
 from tests.conftest import DEMO_PASSWORD, LiveServer, signed_in
 from tests.fresh_loop import run_async
 

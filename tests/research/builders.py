@@ -28,9 +28,9 @@ from gaitloop.db.models import (
     User,
 )
 from gaitloop.db.models import Recording as RecordingRow
-from gaitloop.services.recommenders import recommendation_dict, recommender_for
-from gaitloop.services.recording_store import encode_recording
-from gaitloop.services.study import clean_json
+from gaitloop.exports.study_tables import clean_json
+from gaitloop.formats.recording_blob import encode_recording
+from gaitloop.trials.recommenders import recommendation_dict, recommender_for
 
 T0 = datetime(2026, 3, 1, 9, 0, tzinfo=UTC)
 PHASE_CODES = [p.value for p in PHASES]
@@ -76,7 +76,7 @@ def _recording(db: Session, cond: Condition, x: np.ndarray, seed: int) -> None:
 def build_study(factory: sessionmaker[Session], n_subjects: int = 3, seed: int = 7,
                 trials_per_subject: int = 2) -> dict[str, Any]:
     """Store the study; return ids and what was stored (for assertions)."""
-    from gaitloop.services.training import train_and_store
+    from gaitloop.learning.training import train_and_store
 
     data = synthetic_study(n_subjects, raters=2, seed=seed)
     rng = np.random.default_rng(seed)

@@ -15,8 +15,8 @@ from typer.testing import CliRunner
 from gaitloop.cli import app
 from gaitloop.db import migrate
 from gaitloop.db.engine import make_engine, make_session_factory
-from gaitloop.services import study as study_service
-from gaitloop.services.exports import TABLE_ORDER
+from gaitloop.exports import study_tables as study_service
+from gaitloop.exports.study_export import TABLE_ORDER
 from tests.research.builders import build_study
 
 runner = CliRunner()
@@ -100,7 +100,7 @@ def test_export_validates_and_round_trips_through_an_empty_database(source: dict
 
 
 def test_export_reads_as_the_tidy_study_format(source: dict) -> None:
-    from gaitloop.services.tidy import read_tidy, tidy_arrays
+    from gaitloop.formats.tidy import read_tidy, tidy_arrays
 
     tmp = source["tmp"]
     path = tmp / "tidy.zip"

@@ -47,8 +47,8 @@ def test_cli_evaluate_json(tmp_path) -> None:
     from typer.testing import CliRunner
 
     from gaitloop.cli.sim import register
-    from gaitloop.services.tidy import write_tidy
-    from gaitloop.sim.study import study_tables
+    from gaitloop.formats.simulated_study import study_tables
+    from gaitloop.formats.tidy import write_tidy
 
     app = typer.Typer()
     register(app)
@@ -66,8 +66,8 @@ def test_cli_evaluate_prints_text_by_default(tmp_path) -> None:
     from typer.testing import CliRunner
 
     from gaitloop.cli.sim import register
-    from gaitloop.services.tidy import write_tidy
-    from gaitloop.sim.study import study_tables
+    from gaitloop.formats.simulated_study import study_tables
+    from gaitloop.formats.tidy import write_tidy
 
     app = typer.Typer()
     register(app)

@@ -21,9 +21,9 @@ from gaitloop.db.models import (
     TrialStep,
     User,
 )
-from gaitloop.services import recommenders
-from gaitloop.services.datasets import load_training_data
-from gaitloop.services.recommenders import trial_history
+from gaitloop.learning.datasets import load_training_data
+from gaitloop.trials import recommenders
+from gaitloop.trials.recommenders import trial_history
 
 
 def _features(v: float) -> dict:

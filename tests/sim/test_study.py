@@ -9,8 +9,9 @@ import typer
 from typer.testing import CliRunner
 
 from gaitloop.cli.sim import register
-from gaitloop.services.tidy import read_tidy, tidy_arrays, write_tidy
-from gaitloop.sim.study import simulate_study, study_tables
+from gaitloop.formats.simulated_study import study_tables
+from gaitloop.formats.tidy import read_tidy, tidy_arrays, write_tidy
+from gaitloop.sim.study import simulate_study
 
 
 def test_study_is_reproducible_and_round_trips_through_tidy_tables(tmp_path) -> None:

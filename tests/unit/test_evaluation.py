@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gaitloop.core.crossval import cross_validate
+from gaitloop.core.crossval import cross_validate, evaluate_splits
 from gaitloop.core.evaluation import (
     aggregate,
     make_splits,
@@ -131,8 +131,6 @@ def test_cross_validate_rejects_bad_levels() -> None:
 
 
 def test_evaluate_given_splits() -> None:
-    from gaitloop.core.evaluation import evaluate_splits
-
     ds = synthetic_study(n_subjects=3, seed=4)
-    out = evaluate_splits(ds, make_splits(ds, 1, seed=0), levels=(2,))
+    out = evaluate_splits(ds, make_splits(ds, 1, seed=0), Hyperparameters(), levels=(2,))
     assert set(out[0]) == {"table3", "table4", "table5"} and set(out[0]["table5"]) == {"2"}

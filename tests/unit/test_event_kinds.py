@@ -1,11 +1,11 @@
-"""Every event kind the backend publishes is defined once, with its meaning, in services.events."""
+"""Every event kind the backend publishes is defined once, with its meaning, in gaitloop.runtime.events."""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
 
-from gaitloop.services.events import (
+from gaitloop.runtime.events import (
     EPHEMERAL_KINDS,
     EVENT_KINDS,
     JOB_EVENT_KINDS,
@@ -32,7 +32,7 @@ def test_every_published_kind_is_defined() -> None:
     assert {"trial_started", "job_progress", "measurement", "recording_stored"} <= set(published)
     undefined = {k: sorted(v) for k, v in published.items() if k not in EVENT_KINDS}
     assert {"stop", "recommendation"} <= EVENT_KINDS  # the trial engine's kind is a variable
-    assert not undefined, f"define these kinds in services/events.py: {undefined}"
+    assert not undefined, f"define these kinds in runtime/events.py: {undefined}"
 
 
 def test_kinds_have_one_line_meanings() -> None:

@@ -3,7 +3,7 @@ limit (a 16-subject model's parameters are ≈ 350 kB of JSON)."""
 
 from __future__ import annotations
 
-from gaitloop.services.export_csv import csv_text, read_csv_table
+from gaitloop.formats.tables_csv import csv_text, read_csv_table
 
 
 def test_a_cell_over_128_kib_reads_back() -> None:

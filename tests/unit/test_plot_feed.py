@@ -4,8 +4,8 @@ every sample in order either way, each event small enough for one PostgreSQL NOT
 from __future__ import annotations
 
 from gaitloop.core.signals import PLOT_CHANNELS, plot_payload
-from gaitloop.services.events import MAX_NOTIFY_BYTES, encode_payload
-from gaitloop.services.plot_feed import PlotFeed
+from gaitloop.runtime.events import MAX_NOTIFY_BYTES, encode_payload
+from gaitloop.runtime.plot_feed import PlotFeed
 from gaitloop.sim.physiology import ipg_settings
 from gaitloop.sim.plant import VirtualLokomat
 from gaitloop.sim.subjects import sample_subjects

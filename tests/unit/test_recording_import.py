@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from gaitloop.core.features import extract_features
-from gaitloop.services.recording_formats import (
+from gaitloop.formats.recording_files import (
     ALIASES,
     UploadError,
     check_channel_map,

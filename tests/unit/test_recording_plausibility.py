@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitloop.services.recording_formats import UploadError, parse_upload
+from gaitloop.formats.recording_files import UploadError, parse_upload
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "recording.csv"
 

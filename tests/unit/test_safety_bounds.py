@@ -1,10 +1,10 @@
-"""Stored safety bounds are read one way everywhere (services.subjects.parse_bounds)."""
+"""Stored safety bounds are read one way everywhere (gaitloop.study.subjects.parse_bounds)."""
 
 from __future__ import annotations
 
 import pytest
 
-from gaitloop.services.subjects import check_bounds, parse_bounds
+from gaitloop.study.subjects import check_bounds, parse_bounds
 
 
 def test_both_stored_shapes_give_lo_hi_tuples() -> None:

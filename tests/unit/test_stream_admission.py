@@ -8,7 +8,7 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 from starlette.exceptions import HTTPException
 
-from gaitloop.api.sse import RETRY_AFTER_S, StreamAdmission
+from gaitloop.web.sse import RETRY_AFTER_S, StreamAdmission
 
 
 def _run(coro):  # type: ignore[no-untyped-def]

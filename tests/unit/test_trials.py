@@ -79,7 +79,7 @@ def test_unrated_steps_keep_their_index_and_leave_their_adaptations_out() -> Non
 
 
 def test_records_from_rows_keeps_unrated_steps() -> None:
-    from gaitloop.services.study import records_from_rows
+    from gaitloop.exports.study_tables import records_from_rows
 
     def step(index: int, total: int | None, phys: bool = False) -> dict:
         return {"index": index, "ratings_sum": total, "response": None, "algorithm_stop": False,
@@ -99,7 +99,7 @@ def test_records_from_rows_keeps_unrated_steps() -> None:
 def test_report_timeline_marks_the_physiological_step_where_it_was_measured() -> None:
     import re
 
-    from gaitloop.services.report import timeline_svg
+    from gaitloop.exports.report import timeline_svg
 
     def step(index: int, total: int | None, phys: bool = False) -> dict:
         return {"index": index, "ratings_sum": total, "response": None, "algorithm_stop": False,

@@ -119,7 +119,7 @@ def test_model_ghost_shifts_the_phase_the_steady_state_model_links_to_the_settin
 
 
 def test_simulated_ghost_follows_the_proposed_hip_rom() -> None:
-    from gaitloop.services.virtual_device import virtual_body
+    from gaitloop.runtime.virtual_device import virtual_body
     from gaitloop.viz.ghost import SOURCE_SIMULATOR, simulated_cycle
 
     body = virtual_body("S-GHOST", 175, 70, 40, "female")

@@ -12,28 +12,32 @@ from fastapi.staticfiles import StaticFiles
 from starlette.types import ASGIApp
 
 from gaitloop import __version__
-from gaitloop.api.deps import check_request
-from gaitloop.api.errors import install_error_handlers
-from gaitloop.api.routes import auth as auth_routes
-from gaitloop.api.routes import (
-    devices,
-    health,
-    learning,
-    meta,
-    ratings,
-    recordings,
-    session_device,
-    sessions,
-    study,
-    subjects,
-    tokens,
-    trials,
-    users,
-    viewer,
-)
+from gaitloop.accounts import sign_in_endpoints, token_endpoints, user_endpoints
+from gaitloop.accounts.dependencies import SESSION_COOKIE
+from gaitloop.api import health_endpoints, meta_endpoints, viewer_endpoints
 from gaitloop.api.security import SecurityHeaders, install_docs
+from gaitloop.api.viewer_feed import start_viewer, stop_viewer
 from gaitloop.config import AppSettings, get_settings
 from gaitloop.db.engine import make_engine, make_session_factory
+from gaitloop.exports import study_endpoints
+from gaitloop.learning import endpoints as learning_endpoints
+from gaitloop.runtime import events
+from gaitloop.runtime.job_queue import ProcrastinateRunner
+from gaitloop.runtime.jobs import LocalJobRunner
+from gaitloop.runtime.pg_bus import PostgresBus
+from gaitloop.study import (
+    rating_endpoints,
+    recording_endpoints,
+    session_device_endpoints,
+    session_endpoints,
+    subject_endpoints,
+)
+from gaitloop.study.session_walker import SessionWalkers
+from gaitloop.trials import device_endpoints
+from gaitloop.trials import endpoints as trial_endpoints
+from gaitloop.trials.engine import TrialEngine
+from gaitloop.web.deps import check_request
+from gaitloop.web.errors import install_error_handlers
 
 __all__ = ["FRONTEND_DIR", "create_app"]
 
@@ -82,21 +86,21 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     app.state.engine = make_engine(settings.database_url)
     app.state.session_factory = make_session_factory(app.state.engine)
     install_error_handlers(app)
-    app.include_router(health.router, prefix=API_PREFIX)
-    app.include_router(meta.router, prefix=API_PREFIX)
-    app.include_router(auth_routes.router, prefix=API_PREFIX)
-    app.include_router(tokens.router, prefix=API_PREFIX)
-    app.include_router(users.router, prefix=API_PREFIX)
-    app.include_router(subjects.router, prefix=API_PREFIX)
-    app.include_router(sessions.router, prefix=API_PREFIX)
-    app.include_router(ratings.router, prefix=API_PREFIX)
-    app.include_router(recordings.router, prefix=API_PREFIX)
-    app.include_router(learning.router, prefix=API_PREFIX)
-    app.include_router(trials.router, prefix=API_PREFIX)
-    app.include_router(devices.router, prefix=API_PREFIX)
-    app.include_router(session_device.router, prefix=API_PREFIX)
-    app.include_router(viewer.router, prefix=API_PREFIX)
-    app.include_router(study.router, prefix=API_PREFIX)
+    app.include_router(health_endpoints.router, prefix=API_PREFIX)
+    app.include_router(meta_endpoints.router, prefix=API_PREFIX)
+    app.include_router(sign_in_endpoints.router, prefix=API_PREFIX)
+    app.include_router(token_endpoints.router, prefix=API_PREFIX)
+    app.include_router(user_endpoints.router, prefix=API_PREFIX)
+    app.include_router(subject_endpoints.router, prefix=API_PREFIX)
+    app.include_router(session_endpoints.router, prefix=API_PREFIX)
+    app.include_router(rating_endpoints.router, prefix=API_PREFIX)
+    app.include_router(recording_endpoints.router, prefix=API_PREFIX)
+    app.include_router(learning_endpoints.router, prefix=API_PREFIX)
+    app.include_router(trial_endpoints.router, prefix=API_PREFIX)
+    app.include_router(device_endpoints.router, prefix=API_PREFIX)
+    app.include_router(session_device_endpoints.router, prefix=API_PREFIX)
+    app.include_router(viewer_endpoints.router, prefix=API_PREFIX)
+    app.include_router(study_endpoints.router, prefix=API_PREFIX)
     install_docs(app, app.openapi_url)
     if FRONTEND_DIR.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True), name="frontend")
@@ -105,7 +109,6 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
 def start_background_services(app: FastAPI) -> None:
     """The event bus and the job runner (unless a test installed its own)."""
-    from gaitloop.services import events
 
     settings: AppSettings = app.state.settings
     if getattr(app.state, "bus", None) is None:
@@ -113,7 +116,6 @@ def start_background_services(app: FastAPI) -> None:
             settings.event_bus == "auto" and not settings.is_sqlite
         )
         if use_pg:
-            from gaitloop.services.pg_bus import PostgresBus
 
             app.state.bus = PostgresBus(settings.database_url)
         else:
@@ -122,35 +124,27 @@ def start_background_services(app: FastAPI) -> None:
     app.state.previous_bus = events.configure_bus(app.state.bus)
     if getattr(app.state, "job_runner", None) is None:
         if settings.job_queue == "procrastinate":
-            from gaitloop.services.job_queue import ProcrastinateRunner
 
             app.state.job_runner = ProcrastinateRunner(settings.database_url)
         else:
-            from gaitloop.services.jobs import LocalJobRunner
 
             app.state.job_runner = LocalJobRunner(settings.database_url)
         app.state.owns_runner = True
     if app.state.trial_engine is None:
-        from gaitloop.services.trial_engine import TrialEngine
 
         app.state.trial_engine = TrialEngine(app.state.session_factory)
     if app.state.session_walkers is None:
-        from gaitloop.services.session_walker import SessionWalkers
 
         app.state.session_walkers = SessionWalkers(app.state.session_factory)
     if getattr(app.state, "viewer", None) is None:  # the 3D viewer (its own thread and port)
-        from gaitloop.api.auth import SESSION_COOKIE
-        from gaitloop.services.viewer_feed import start_viewer
 
         app.state.viewer = start_viewer(settings, app.state.session_factory,
                                         session_cookie=SESSION_COOKIE)
 
 
 def stop_background_services(app: FastAPI) -> None:
-    from gaitloop.services import events
 
     if getattr(app.state, "viewer", None) is not None:
-        from gaitloop.services.viewer_feed import stop_viewer
 
         stop_viewer(app.state.viewer)
         app.state.viewer = None

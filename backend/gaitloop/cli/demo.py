@@ -20,7 +20,7 @@ def _seed(subjects: int, seed: int, *, only_if_empty: bool, as_json: bool = Fals
     from gaitloop.config import get_settings
     from gaitloop.db import make_engine, make_session_factory
     from gaitloop.db.models import Subject
-    from gaitloop.services.demo_study import seed_demo_study
+    from gaitloop.demo.seed_study import seed_demo_study
 
     engine = make_engine(get_settings().database_url)
     try:
@@ -55,7 +55,7 @@ def _seed(subjects: int, seed: int, *, only_if_empty: bool, as_json: bool = Fals
 def _setup() -> None:
     from gaitloop.config import get_settings
     from gaitloop.db import make_engine, make_session_factory
-    from gaitloop.services.demo import ensure_demo_accounts
+    from gaitloop.demo.seed_accounts import ensure_demo_accounts
 
     settings = get_settings()
     engine = make_engine(settings.database_url)

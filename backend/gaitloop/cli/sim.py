@@ -44,8 +44,9 @@ def simulate_study_cmd(
     as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Simulate the paper's data collection (Table VIII) and write it as tidy CSV tables."""
-    from gaitloop.services.tidy import write_tidy
-    from gaitloop.sim.study import simulate_study, study_tables
+    from gaitloop.formats.simulated_study import study_tables
+    from gaitloop.formats.tidy import write_tidy
+    from gaitloop.sim.study import simulate_study
 
     with _bar(subjects, "subjects", not as_json) as bar:
         study = simulate_study(subjects, seed, raters, lambda i, n: bar.update(1), keep_recordings=raw,
@@ -58,7 +59,7 @@ def simulate_study_cmd(
 
 def _load_dataset(data: Path):
     from gaitloop.core.dataset import Dataset
-    from gaitloop.services.tidy import read_tidy, tidy_arrays
+    from gaitloop.formats.tidy import read_tidy, tidy_arrays
 
     tables = read_tidy(data)
     a = tidy_arrays(tables)
@@ -287,7 +288,7 @@ def trials_text(result: dict) -> list[str]:  # type: ignore[type-arg]
 def _training_subjects(data: Path):
     """The simulated study's own virtual subjects (for tuning), or None when DATA is not a
     simulated study whose subjects can be regenerated from its seed."""
-    from gaitloop.services.tidy import read_tidy
+    from gaitloop.formats.tidy import read_tidy
     from gaitloop.sim.tuning import training_subjects
 
     tables = read_tidy(data)

@@ -63,7 +63,7 @@ def _require_schema(url: str) -> None:
 
 def _filter(date_from: str | None, date_to: str | None, kind: str | None,
             subject: list[str] | None):  # type: ignore[no-untyped-def]
-    from gaitloop.services.study import FilterError, parse_filter
+    from gaitloop.exports.study_tables import FilterError, parse_filter
 
     try:
         return parse_filter(date_from, date_to, kind, subject)
@@ -92,7 +92,7 @@ def table7_cmd(database: str | None = _DB, date_from: str | None = _FROM,
                date_to: str | None = _TO, kind: str | None = _KIND,
                subject: list[str] | None = _SUBJ, as_json: bool = _JSON) -> None:
     """Table VII (per subject and overall) from logged, finished trials; also per strategy."""
-    from gaitloop.services.study import study_table7
+    from gaitloop.exports.study_tables import study_table7
 
     with _factory(database) as f, f() as db:
         out = study_table7(db, _filter(date_from, date_to, kind, subject))
@@ -116,7 +116,7 @@ def agreement_cmd(database: str | None = _DB, date_from: str | None = _FROM,
                   date_to: str | None = _TO, kind: str | None = _KIND,
                   subject: list[str] | None = _SUBJ, as_json: bool = _JSON) -> None:
     """✓/✗/? answers per therapist and per recommended setting, overall and per strategy."""
-    from gaitloop.services.study import response_agreement
+    from gaitloop.exports.study_tables import response_agreement
 
     with _factory(database) as f, f() as db:
         out = response_agreement(db, _filter(date_from, date_to, kind, subject))
@@ -144,7 +144,7 @@ def interrater_cmd(database: str | None = _DB, date_from: str | None = _FROM,
                    n_boot: int = typer.Option(1000, "--n-boot", min=0),
                    seed: int = typer.Option(0, "--seed"), as_json: bool = _JSON) -> None:
     """Inter-rater agreement per phase: exact, weighted κ (pairs), ordinal α, bootstrap CIs."""
-    from gaitloop.services.study import interrater
+    from gaitloop.exports.study_tables import interrater
 
     with _factory(database) as f, f() as db:
         out = interrater(db, _filter(date_from, date_to, kind, subject), n_boot=n_boot,
@@ -176,7 +176,7 @@ def evaluate_cmd(database: str | None = _DB,
     """Tables III–V by cross-validation on a model version's training data (in this process)."""
     from tqdm import tqdm
 
-    from gaitloop.services.evaluation_jobs import EvaluationError, run_evaluation
+    from gaitloop.learning.evaluation_job import EvaluationError, run_evaluation
 
     params = {"model_id": model_id, "splits": splits, "seed": seed, "workers": workers,
               "levels": [int(v) for v in levels.split(",")]}
@@ -212,7 +212,7 @@ def replay_cmd(model_id: int = typer.Option(..., "--model-id"), database: str | 
                date_from: str | None = _FROM, date_to: str | None = _TO,
                subject: list[str] | None = _SUBJ, as_json: bool = _JSON) -> None:
     """What another model version would have recommended at each logged step."""
-    from gaitloop.services.replay import ReplayError, replay
+    from gaitloop.trials.replay import ReplayError, replay
 
     with _factory(database) as f, f() as db:
         try:
@@ -236,7 +236,7 @@ def report_cmd(out: Path = typer.Option(..., "--out", help="HTML file to write")
                subject: list[str] | None = _SUBJ,
                n_boot: int = typer.Option(200, "--n-boot", min=0)) -> None:
     """A printable HTML report: tables and one Fig. 6-style timeline per trial."""
-    from gaitloop.services.report import render_report
+    from gaitloop.exports.report import render_report
 
     with _factory(database) as f, f() as db:
         html = render_report(db, _filter(date_from, date_to, kind, subject), n_boot=n_boot)
@@ -254,7 +254,8 @@ def export_cmd(out: Path = typer.Option(..., "--out", help="zip (data package) o
                                             help="include per-condition signal files (zip)"),
                as_json: bool = _JSON) -> None:
     """Export the study: a Frictionless Data Package zip (tidy CSVs + datapackage.json), or JSON."""
-    from gaitloop.services import audit, exports
+    from gaitloop.exports import study_export as exports
+    from gaitloop.runtime import audit
 
     kind_ = fmt or ("json" if out.suffix.lower() == ".json" else "zip")
     if kind_ not in ("zip", "json"):
@@ -292,9 +293,9 @@ def import_study_cmd(
     manifest and files changes nothing."""
     from gaitloop.cli.progress import progress_bar
     from gaitloop.db.engine import read_only
-    from gaitloop.services.audit import NamedActor
-    from gaitloop.services.study_import import StudyImportError, check_import, write_import
-    from gaitloop.services.study_sources import source_from_path
+    from gaitloop.runtime.audit import NamedActor
+    from gaitloop.study.import_sources import source_from_path
+    from gaitloop.study.manifest_import import StudyImportError, check_import, write_import
 
     raters: dict[str, str] = {}
     for item in rater or []:
@@ -341,7 +342,7 @@ def import_cmd(file: Path = typer.Argument(..., exists=True, dir_okay=False,
                                            help="a data package zip from gaitloop export"),
                database: str | None = _DB, as_json: bool = _JSON) -> None:
     """Import an exported gaitloop data package into an empty database."""
-    from gaitloop.services.imports import ImportError_, import_package
+    from gaitloop.study.package_import import ImportError_, import_package
 
     with _factory(database) as f:
         try:

@@ -35,7 +35,7 @@ def create(
     ),
 ) -> None:
     """Create a user. The password is read from stdin (never from the command line)."""
-    from gaitloop.services.accounts import AccountError, create_user
+    from gaitloop.accounts.users import AccountError, create_user
 
     password = _password_from_stdin(password_stdin)
     engine, factory = _session()
@@ -56,7 +56,7 @@ def create(
 @app.command("list")
 def list_(as_json: bool = typer.Option(False, "--json", help="Machine-readable output.")) -> None:
     """List users and their roles."""
-    from gaitloop.services.accounts import list_users
+    from gaitloop.accounts.users import list_users
 
     engine, factory = _session()
     try:
@@ -85,10 +85,10 @@ def set_password(
     The password is read from stdin, never from the command line. Audited as ``user.update``."""
     from sqlalchemy import select
 
+    from gaitloop.accounts.user_admin import update_user
+    from gaitloop.accounts.users import AccountError
     from gaitloop.db.models import User
-    from gaitloop.services.accounts import AccountError
-    from gaitloop.services.audit import NamedActor
-    from gaitloop.services.users import update_user
+    from gaitloop.runtime.audit import NamedActor
 
     password = _password_from_stdin(password_stdin)
     engine, factory = _session()

@@ -24,7 +24,7 @@ def register(app: typer.Typer) -> None:
         import socket
 
         from gaitloop.config import get_settings
-        from gaitloop.services.job_queue import QUEUE, apply_schema, make_app
+        from gaitloop.runtime.job_queue import QUEUE, apply_schema, make_app
 
         settings = get_settings()
         if settings.is_sqlite:

@@ -45,7 +45,6 @@ __all__ = [
     "PAIRS",
     "TABLE5_ROWS",
     "aggregate",
-    "cross_validate",
     "make_splits",
     "subject_splits",
     "table3",
@@ -241,23 +240,3 @@ def split_tables(
         for S, r in rewards_by_level.items()
     }
     return {"table3": t3, "table4": t4, "table5": t5}
-
-
-def cross_validate(dataset: Dataset, **kwargs: Any) -> dict[str, Any]:
-    """Tables III–V over repeated random splits; see :func:`gaitloop.core.crossval.cross_validate`
-    (keywords: splits=500, seed=0, levels=(3, 2), workers=None, progress=None, hyper=None)."""
-    from .crossval import cross_validate as run
-
-    return run(dataset, **kwargs)
-
-
-def evaluate_splits(
-    dataset: Dataset, splits: Sequence[tuple[np.ndarray, np.ndarray]], hyper: Any = None,
-    levels: Sequence[int] = (3, 2),
-) -> list[dict[str, Any]]:
-    """Tables III–V for given (train rows, validation rows) splits, in this process (one dict
-    per split, see :func:`split_tables`); ``hyper`` defaults to ``Hyperparameters()``."""
-    from .crossval import evaluate_splits as run
-    from .model import Hyperparameters
-
-    return run(dataset, splits, hyper or Hyperparameters(), levels)

@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from . import reward
 from .dataset import Dataset
 from .hyperparameters import Hyperparameters
 from .phases import PHASES
@@ -66,8 +67,6 @@ def fitter_for(
 ) -> RewardFitter:
     """A reward fitter for S = ``levels`` with room for ``n_rows`` (cached by S; ``solver``
     None: ``reward.DEFAULT_SOLVER``)."""
-    from . import reward
-
     solver = reward.DEFAULT_SOLVER if solver is None else solver
     f = cache.get(levels)
     if (f is None or f.capacity < n_rows or f.eps != eps or f.n_features != n_features

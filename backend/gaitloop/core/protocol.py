@@ -18,7 +18,7 @@ the words the clinician reads on the card and in the timeline.
 Table VIII: the 32 data-collection sets, deviations from each subject's initial physiological
 gait (IPG) in physical units, BWS in % of body weight. The simulator walks them on virtual
 subjects (``gaitloop.sim.protocols``) and the clinic's planner on real ones
-(``gaitloop.services.protocols``).
+(``gaitloop.study.protocol_plans``).
 
 Table VI: the ten test scenarios of the closed-loop study, each with the observations it shows,
 the therapists' rule for it and its initial deviation from the IPG. A scenario's deviation is the

@@ -2,7 +2,7 @@
 multi-setting deviation design.
 
 Shared by the simulator (:func:`gaitloop.sim.protocols.multi_deviation_protocol`) and the
-product's session planner (:func:`gaitloop.services.protocols.plan_multi_deviation`), so the
+product's session planner (:func:`gaitloop.study.protocol_plans.plan_multi_deviation`), so the
 virtual study and the clinic draw the same sets for the same seed, subject code and IPG.
 """
 

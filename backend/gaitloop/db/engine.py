@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session, sessionmaker
 __all__ = [
     "READ_ONLY_OPTION",
     "URGENT_OPTION",
+    "conninfo",
     "make_engine",
     "make_session_factory",
     "mark_read_only",
@@ -213,3 +214,10 @@ def read_only(factory: sessionmaker[Session]) -> Iterator[Session]:
     """A session for reading only (it must not write: on SQLite a write could fail at once)."""
     with factory() as session:
         yield mark_read_only(session)
+
+
+def conninfo(sqlalchemy_url: str) -> str:
+    """A libpq URI for psycopg from a SQLAlchemy ``postgresql+psycopg://`` URL."""
+    return make_url(sqlalchemy_url).set(drivername="postgresql").render_as_string(
+        hide_password=False
+    )

@@ -7,6 +7,9 @@ from pathlib import Path
 from alembic import command
 from alembic.config import Config
 
+from gaitloop.db.engine import make_engine
+from gaitloop.db.queue_schema import apply_schema
+
 __all__ = ["alembic_config", "check", "current_revision", "downgrade", "upgrade"]
 
 _ROOT = Path(__file__).resolve().parents[3]
@@ -28,8 +31,6 @@ def upgrade(url: str, revision: str = "head") -> None:
     manages its own schema; it is needed as soon as any process defers a job to it)."""
     command.upgrade(alembic_config(url), revision)
     if url.startswith("postgresql") and revision == "head":
-        from gaitloop.services.job_queue import apply_schema
-
         apply_schema(url)
 
 
@@ -45,7 +46,6 @@ def check(url: str) -> None:
 def current_revision(url: str) -> str | None:
     from alembic.runtime.migration import MigrationContext
 
-    from gaitloop.db.engine import make_engine
 
     engine = make_engine(url)
     try:

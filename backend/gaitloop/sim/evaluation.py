@@ -1,7 +1,7 @@
 """``gaitloop evaluate``: core's cross-validation in the command's JSON shape, plus the
 mean-reversion baseline of Table V on the *same* splits.
 
-Core (``gaitloop.core.evaluation.cross_validate``) returns ``{"mean", "sd", "n"}`` leaves keyed
+Core (``gaitloop.core.crossval.cross_validate``) returns ``{"mean", "sd", "n"}`` leaves keyed
 ``"3"``/``"2"`` and ``"31"``...; the command writes ``[mean, sd]`` leaves keyed ``"S3"``/``"S2"``,
 ``"d31"``..., and ``"c1"``/``"c2"``/``"c3"``. NaN (an empty row/pair in every split, or the
 undefined "no adaptation" C2) is written as ``null`` so that the output is strict JSON.
@@ -20,6 +20,16 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+
+from gaitloop.core.control import StepContext
+from gaitloop.core.crossval import cross_validate
+from gaitloop.core.evaluation import (
+    aggregate,
+    make_splits,
+    table5_case,
+    table5_percentages,
+)
+from gaitloop.core.strategies import MeanReversionRecommender
 
 __all__ = ["command_shape", "evaluate_study", "mean_reversion_table5"]
 
@@ -44,14 +54,6 @@ def _map(d: Mapping[str, Any], key: Callable[[str], str]) -> dict[str, Any]:
 
 def mean_reversion_table5(dataset, splits: int, seed: int, val_fraction: float = 0.2) -> dict[str, Any]:
     """Table V of the mean-reversion baseline on core's splits (same aggregate leaves as core)."""
-    from gaitloop.core.control import StepContext
-    from gaitloop.core.evaluation import (
-        aggregate,
-        make_splits,
-        table5_case,
-        table5_percentages,
-    )
-    from gaitloop.core.strategies import MeanReversionRecommender
 
     keys = dataset.condition_keys()
     phys = dataset.physiological_of_rows()
@@ -92,7 +94,6 @@ def evaluate_study(dataset, *, splits: int, seed: int, progress=None, workers: i
     ``time_left_message``). ``solver``, ``merge``: the reward fit (core's ``cross_validate``)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from gaitloop.core.evaluation import cross_validate
 
     # the baseline runs on a thread of this process while the workers cross-validate (it needs
     # ≈ 25 ms of CPU per split: 12 s for 500 splits if it ran afterwards)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaitloop.core.dataset import Dataset
 from gaitloop.core.features import extract_features
 from gaitloop.core.protocol import TRANSIENT_S, WALK_S
 from gaitloop.core.signals import Recording
@@ -99,7 +100,6 @@ class SimulatedStudy:
 
     def to_dataset(self):
         """The study as a :class:`gaitloop.core.dataset.Dataset`."""
-        from gaitloop.core.dataset import Dataset
 
         a = self.arrays()
         return Dataset(
@@ -115,7 +115,7 @@ class SimulatedStudy:
 
     def anthropometrics(self) -> dict[str, np.ndarray]:
         """Subject code → [height m, mass kg] (2,), rounded as in the subjects table (what a
-        clinic records; :func:`study_tables`)."""
+        clinic records; :func:`gaitloop.formats.simulated_study.study_tables`)."""
         return {s.code: np.array(chart_body(s)) for s in self.subjects}
 
 
@@ -210,37 +210,3 @@ def simulate_study(
         if progress is not None:
             progress(i + 1, n_subjects)
     return study
-
-
-def study_tables(study: SimulatedStudy, *, raw: bool = False):
-    """The study in the tidy-table format (:mod:`gaitloop.services.tidy`)."""
-    from gaitloop.core.features import FEATURE_NAMES
-    from gaitloop.core.phases import PHASES
-    from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS
-    from gaitloop.services.tidy import TidyTables
-
-    t = TidyTables(metadata={"source": "gaitloop.sim", "seed": study.seed,
-                             "raters": [r.name for r in study.raters]})
-    ipg = study.ipg()
-    for s in study.subjects:
-        h, m = chart_body(s)
-        row = {"subject": s.code, "height_m": h, "mass_kg": m, "age_y": s.age, "sex": s.sex}
-        row.update({f"ipg_{k}": float(v) for k, v in zip(SETTING_KEYS, ipg[s.code], strict=True)})
-        t.subjects.append(row)
-    for c in study.conditions:
-        cid = f"{c.subject}/{c.index:02d}"
-        row = {"condition": cid, "subject": c.subject, "set_index": c.index, "set_group": c.group,
-               "ground_truth_index": c.ground_truth, "lgps_deg": c.lgps_deg, **FIXED_DEFAULTS}
-        row.update({k: float(v) for k, v in zip(SETTING_KEYS, c.settings, strict=True)})
-        t.conditions.append(row)
-        for li, leg in enumerate(("left", "right")):
-            for pi, ph in enumerate(PHASES):
-                fr = {"condition": cid, "leg": leg, "phase": ph.value}
-                fr.update({n: float(x) for n, x in zip(FEATURE_NAMES, c.features[li, pi], strict=True)})
-                t.features.append(fr)
-        for rater, r in sorted(c.ratings.items()):
-            for pi, ph in enumerate(PHASES):
-                t.ratings.append({"condition": cid, "rater": rater, "phase": ph.value, "rating": int(r[pi])})
-        if raw and c.recording is not None:
-            t.recordings[cid] = c.recording
-    return t

@@ -17,9 +17,15 @@ from typing import Any
 
 import numpy as np
 
+from gaitloop.core.model import train_model
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.core.signals import plot_payload
+from gaitloop.core.synthetic import synthetic_study
+from gaitloop.runtime import events
+from gaitloop.runtime.virtual_device import virtual_body
+from gaitloop.sim.plant import VirtualLokomat
 from gaitloop.viz.feed import TrialSummary, TrialView
+from gaitloop.viz.viewer import TrialViewer, viewer_url
 
 __all__ = ["DemoFeed", "Walker", "demo_model", "main", "measurement_payload"]
 
@@ -30,8 +36,6 @@ DEMO_SETTINGS = {"hip_rom": 41.0, "hip_offset": 3.0, "knee_rom": 50.0, "knee_off
 @lru_cache(maxsize=2)
 def demo_model(seed: int = 1) -> tuple[Any, np.ndarray]:
     """(TrainedModel, raw features (4, 12) of one deviated synthetic condition)."""
-    from gaitloop.core.model import train_model
-    from gaitloop.core.synthetic import synthetic_study
 
     ds = synthetic_study(n_subjects=4, seed=seed)
     model = train_model(ds)
@@ -48,7 +52,6 @@ class DemoFeed:
 
     def __init__(self, trial_id: int = 1, device: str = "virtual", height_m: float = 1.75,
                  code: str = "S-DEMO", with_recommendation: bool = True) -> None:
-        from gaitloop.services.virtual_device import virtual_body
 
         self.model, self.features = demo_model()
         self.body = virtual_body(code, height_m * 100.0, 72.0, 45, "female")
@@ -88,7 +91,6 @@ class Walker:
 
     def __init__(self, feed: DemoFeed, trial_id: int = 1, speedup: float = 1.0,
                  chunk_s: float = 0.2, seed: int = 3) -> None:
-        from gaitloop.sim.plant import VirtualLokomat
 
         self.trial_id, self.speedup, self.chunk_s = trial_id, speedup, chunk_s
         settings = feed.views[trial_id].settings
@@ -107,7 +109,6 @@ class Walker:
         self._thread.join(timeout=5.0)
 
     def _run(self) -> None:
-        from gaitloop.services import events
 
         fs = self.plant.config.sample_rate
         n = round(self.chunk_s * fs)
@@ -121,7 +122,6 @@ class Walker:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from gaitloop.viz.viewer import TrialViewer, viewer_url
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--host", default="127.0.0.1")

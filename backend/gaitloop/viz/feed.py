@@ -1,6 +1,6 @@
 """What the viewer reads: domain objects handed over by a feed (no database in ``viz``).
 
-:class:`ViewerFeed` is implemented by :class:`gaitloop.services.viewer_feed.DbViewerFeed`
+:class:`ViewerFeed` is implemented by :class:`gaitloop.api.viewer_feed.DbViewerFeed`
 (which opens its own short read-only sessions); tests may pass any object with the same two
 methods. The viewer calls them from its own worker thread, never from the API's event loop.
 """

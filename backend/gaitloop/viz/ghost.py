@@ -22,7 +22,8 @@ import numpy as np
 
 from gaitloop.core.features import FEATURE_NAMES
 from gaitloop.core.phases import PHASE_WINDOWS, PHASES
-from gaitloop.core.settings import SETTING_KEYS, SETTINGS
+from gaitloop.core.settings import SETTING_KEYS, SETTINGS, as_array
+from gaitloop.sim.plant import VirtualLokomat
 
 __all__ = [
     "CHANNELS",
@@ -92,8 +93,6 @@ def simulated_cycle(body, settings: dict[str, float], seed: int = 7, strides: in
                     bins: int = 50) -> Cycle:
     """The virtual Lokomat's steady-state mean cycle for ``body`` (a :class:`gaitloop.sim.
     subjects.Subject`) under physical ``settings``."""
-    from gaitloop.core.settings import as_array
-    from gaitloop.sim.plant import VirtualLokomat
 
     u = as_array(settings)
     plant = VirtualLokomat(body, u, seed=seed, start_steady=True)

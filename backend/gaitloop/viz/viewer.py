@@ -30,6 +30,7 @@ import threading
 import time
 from typing import Any
 
+from gaitloop.runtime import events
 from gaitloop.viz import kinematics as kin
 from gaitloop.viz.access import lock_out, session_token
 from gaitloop.viz.controls import PLACEMENTS, SPEEDS, build_controls, info_text, update_options
@@ -99,7 +100,6 @@ class TrialViewer:
         """
         import viser
 
-        from gaitloop.services import events
 
         if self._bus is None:
             self._bus = events.get_bus()
@@ -194,7 +194,6 @@ class TrialViewer:
 
     # --- bus (publisher threads) -------------------------------------------------------------
     def _subscribe(self, t: TrialState) -> None:
-        from gaitloop.services import events
 
         def on_event(item: Any) -> None:
             if isinstance(item, events.Wake):

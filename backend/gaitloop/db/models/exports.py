@@ -3,7 +3,7 @@
 Why the database and not the data directory: with several app processes (and job workers on
 other machines) on PostgreSQL, any process must be able to serve a download that any worker
 wrote, and a file on one machine's disk is not reachable from another. Chunks (rows of at most
-:data:`gaitloop.services.export_jobs.CHUNK_BYTES`) let a download stream one row at a time
+:data:`gaitloop.exports.export_job.CHUNK_BYTES`) let a download stream one row at a time
 instead of loading one large value.
 """
 

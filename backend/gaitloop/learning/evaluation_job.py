@@ -1,0 +1,68 @@
+"""The ``evaluate`` job: Tables III–V (paper §V) by cross-validation on a model's training data.
+
+Params: ``model_id`` (default: the active model), ``splits`` (K, default 20; the paper used 500),
+``seed``, ``levels`` (default [3, 2]), ``workers`` (default 1: the job worker is already a
+process of its own), ``sessions`` (override the model's training sessions). The model version's
+own hyperparameters (λ1, λ2, λ3, α, β, ε) are used, and its training snapshot says which
+data-collection sessions it was trained on, so the evaluation reproduces that model's data.
+
+Progress messages are core's (:func:`gaitloop.core.crossval.time_left_message`): after the first
+splits "d/K splits, about T s left (K splits: about E s with W workers)", so the UI shows the
+estimate of the whole run and then the time left.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session, sessionmaker
+
+from gaitloop.core.crossval import cross_validate
+from gaitloop.core.model import Hyperparameters
+from gaitloop.db.models import Job, ModelVersion
+from gaitloop.exports.study_tables import clean_json
+from gaitloop.learning.datasets import load_training_data
+
+__all__ = ["EvaluationError", "resolve_model", "run_evaluation", "run_evaluation_job"]
+
+
+class EvaluationError(ValueError):
+    pass
+
+
+def resolve_model(session: Session, model_id: int | None) -> ModelVersion:
+    if model_id is None:
+        row = session.scalar(select(ModelVersion).where(ModelVersion.active.is_(True)))
+        if row is None:
+            raise EvaluationError("no active model: name a model_id")
+    else:
+        row = session.get(ModelVersion, model_id)
+        if row is None:
+            raise EvaluationError(f"model {model_id} not found")
+    if row.status != "ready":
+        raise EvaluationError(f"model version {row.version} is {row.status}, not ready")
+    return row
+
+
+def run_evaluation(factory: sessionmaker[Session], params: dict[str, Any], progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+
+    progress(0.01, "loading training data")
+    with factory() as session:
+        row = resolve_model(session, params.get("model_id"))
+        sessions = params.get("sessions") or (row.training_snapshot or {}).get("sessions")
+        dataset, snapshot = load_training_data(session, sessions)
+        hyper = Hyperparameters.from_dict(row.hyperparameters or {})
+        model = {"id": row.id, "version": row.version}
+    splits = int(params.get("splits") or 20)
+    levels = tuple(int(v) for v in (params.get("levels") or (3, 2)))
+    progress(0.05, f"{splits} splits on {snapshot['n_samples']} samples")
+    result = cross_validate(
+        dataset, splits=splits, seed=int(params.get("seed") or 0), levels=levels,
+        workers=int(params.get("workers") or 1), hyper=hyper,
+        progress=lambda f, m="": progress(0.05 + 0.94 * f, m or "cross-validating"))
+    return clean_json({"model": model, "snapshot": snapshot, **result})
+
+
+def run_evaluation_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    return run_evaluation(factory, dict(job.params), progress)

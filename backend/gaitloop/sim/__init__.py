@@ -1,0 +1,1 @@
+"""The simulator: virtual subjects, the virtual Lokomat and therapist, simulated studies and trials."""
