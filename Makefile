@@ -39,7 +39,7 @@ bench: $(VENV)/.dev-installed
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 lint: $(VENV)/.dev-installed
-	$(BIN)/ruff check backend tests bench
+	$(BIN)/ruff check backend tests bench tools
 	$(BIN)/lint-imports
 
 lock: | $(UV)
