@@ -80,7 +80,7 @@ services:
     # Healthy while the database answers and a worker sent procrastinate's heartbeat (every
     # 10 s) within the last 60 s. With several replicas this says that some worker is alive.
     healthcheck:
-      test: ["CMD", "python", "-c", "import psycopg; from gaitloop.config import get_settings; from gaitloop.services.pg_bus import conninfo; c = psycopg.connect(conninfo(get_settings().database_url), connect_timeout=4); n = c.execute(\"SELECT count(*) FROM procrastinate_workers WHERE last_heartbeat > now() - interval '60 seconds'\").fetchone()[0]; raise SystemExit(0 if n else 1)"]
+      test: ["CMD", "python", "-c", "import psycopg; from gaitloop.config import get_settings; from gaitloop.db.engine import conninfo; c = psycopg.connect(conninfo(get_settings().database_url), connect_timeout=4); n = c.execute(\"SELECT count(*) FROM procrastinate_workers WHERE last_heartbeat > now() - interval '60 seconds'\").fetchone()[0]; raise SystemExit(0 if n else 1)"]
       interval: 30s
       timeout: 10s
       retries: 3
