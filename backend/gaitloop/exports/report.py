@@ -27,7 +27,7 @@ from gaitloop.exports.study_tables import (
     trial_rows,
 )
 
-__all__ = ["render_report", "timeline_svg"]
+__all__ = ["filter_text", "render_report", "timeline_svg"]
 
 MARK = {"agree": "✓", "disagree": "✗", "unsure": "?"}
 CSS = """
@@ -37,6 +37,7 @@ table{border-collapse:collapse;margin:.5rem 0 1rem}th,td{border:1px solid #bbb;p
 td.num{text-align:right;font-variant-numeric:tabular-nums}tr.overall{font-weight:bold}
 .trials{display:grid;grid-template-columns:repeat(auto-fill,minmax(21rem,1fr));gap:1rem}
 figure{margin:0;break-inside:avoid}figcaption{font-size:12px;color:#444}
+figure.wide{grid-column:1/-1}svg.timeline{max-width:100%;height:auto}
 .muted{color:#555;font-size:12px}
 @media print{body{margin:0}h2{break-after:avoid}}
 """
@@ -77,18 +78,45 @@ def _t7_rows(t7: dict[str, Any], bodies: dict[str, Any]) -> list[list[str]]:
     return out
 
 
+#: horizontal room per step of a timeline (px): its label, e.g. ``s3↑ ✓`` (at most 5 characters
+#: of a 10-px font, about 6 px each), never reaches the next step's
+STEP_PX = 34
+TIMELINE_WIDTH = 320  # px, the least width of a timeline
+
+
+def filter_text(flt: StudyFilter) -> str:
+    """The filter in words, e.g. ``sessions started from 2026-01-01; closed-loop trials;
+    subjects D-01, D-02`` (``all sessions`` when nothing is filtered)."""
+    parts = []
+    if flt.date_from or flt.date_to:
+        span = (f"from {flt.date_from:%Y-%m-%d %H:%M}" if flt.date_from else "")
+        span += (" " if flt.date_from and flt.date_to else "")
+        span += (f"until {flt.date_to:%Y-%m-%d %H:%M}" if flt.date_to else "")
+        parts.append(f"sessions started {span} UTC")
+    if flt.kind:
+        parts.append({"closed_loop": "closed-loop trials only",
+                      "data_collection": "data-collection sessions only"}.get(
+                          flt.kind, f"sessions of kind {flt.kind}"))
+    if flt.subjects:
+        parts.append(("subject " if len(flt.subjects) == 1 else "subjects ")
+                     + ", ".join(flt.subjects))
+    return "; ".join(parts) if parts else "all sessions"
+
+
 T7_HEAD = ["Subject (body type)", "Trials", "APT", "Improved", "Not degraded", "Not reached",
            "APT (algorithm)", "✓", "✗", "?"]
 
 
-def timeline_svg(trial: dict[str, Any], width: int = 320, height: int = 180) -> str:
+def timeline_svg(trial: dict[str, Any], width: int = TIMELINE_WIDTH, height: int = 180) -> str:
     """Fig. 6-style timeline of one trial: its rated steps, each at its own step index (an
-    unrated step leaves a gap in the x positions, not a renumbering)."""
+    unrated step leaves a gap in the x positions, not a renumbering). ``width`` is the least
+    width (px): a long trial is drawn wider, :data:`STEP_PX` per step, so labels never overlap."""
     records, _ = records_from_rows([trial])
     ordered = sorted(trial["steps"], key=lambda s: s["index"])
     steps = [s for s in ordered if s["ratings_sum"] is not None]
     left, right, top, bottom = 34, 12, 14, 26
     n = max(len(ordered) - 1, 1)
+    width = max(width, left + right + STEP_PX * n)
     x = lambda k: left + (width - left - right) * k / n
     y = lambda v: top + (height - top - bottom) * (12 - v) / 8
     parts = [(f"<svg class='timeline' role='img' viewBox='0 0 {width} {height}' width='{width}' "
@@ -138,7 +166,7 @@ def render_report(db: Session, flt: StudyFilter | None = None, *, n_boot: int = 
     out = [(f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{escape(title)}"
             f"</title><style>{CSS}</style></head><body><h1>{escape(title)}</h1>"),
            (f"<p class='muted'>Generated {datetime.now(UTC):%Y-%m-%d %H:%M} UTC by gaitloop "
-            f"{escape(__version__)}. Filter: {escape(str(flt.to_dict()))}. Pseudonymous codes "
+            f"{escape(__version__)}. Filter: {escape(filter_text(flt))}. Pseudonymous codes "
             "only. Definitions: docs/research.md.</p>")]
     out.append("<h2>Table VII — closed-loop trials</h2>")
     if t7["all"] is None:
@@ -191,7 +219,9 @@ def render_report(db: Session, flt: StudyFilter | None = None, *, n_boot: int = 
     for t in rows:
         cap = (f"Trial {t['trial']} · subject {t['subject']} · {t['strategy']}"
                + (f" · scenario {t['scenario']}" if t["scenario"] else ""))
-        out.append(f"<figure>{timeline_svg(t)}<figcaption>{escape(cap)} — ■ therapist: "
+        svg = timeline_svg(t)
+        wide = " class='wide'" if f"width='{TIMELINE_WIDTH}'" not in svg else ""
+        out.append(f"<figure{wide}>{svg}<figcaption>{escape(cap)} — ■ therapist: "
                    "physiological, ◆ algorithm: stop</figcaption></figure>")
     out.append("</div></body></html>")
     return "".join(out)
