@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import secrets
 from collections.abc import Callable
+from datetime import timedelta
 
 import numpy as np
 from sqlalchemy import func, select
@@ -20,7 +21,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.accounts.users import hash_password
 from gaitloop.core.features import extract_features
 from gaitloop.core.phases import PHASES
-from gaitloop.core.protocol import TRANSIENT_S
+from gaitloop.core.protocol import TRANSIENT_S, WALK_S
 from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, Rating, Recording, StudySession, Subject, User
@@ -33,6 +34,7 @@ from gaitloop.sim.physiology import ipg_settings
 from gaitloop.sim.plant import PlantConfig
 from gaitloop.sim.study import simulate_subject
 from gaitloop.sim.therapist import VirtualTherapist, sample_raters
+from gaitloop.study.protocol_plans import deviation_label, plan_table8
 
 __all__ = ["DEMO_PREFIX", "seed_demo_study"]
 
@@ -83,6 +85,7 @@ def seed_demo_study(
     therapists = [VirtualTherapist(p, np.random.default_rng(rng.integers(2**63))) for p in profiles]
     config = PlantConfig(sample_rate=sample_rate)
     counts = {"subjects": 0, "conditions": 0, "ratings": 0}
+    today = utcnow().replace(hour=0, minute=0, second=0, microsecond=0)
     for i in range(n_subjects):
         code = f"{DEMO_PREFIX}-{i + 1:02d}"
         body = virtual_body(code)
@@ -98,17 +101,31 @@ def seed_demo_study(
                               sex=public["sex"], physiological_settings=ipg)
             session.add(subject)
             session.flush()
+            # one visit per subject on consecutive days up to today, its walks back to back
+            # (the paper's timing), so each session starts before it ends
+            start = today - timedelta(days=n_subjects - i) + timedelta(hours=9)
+            planned = plan_table8(ipg, subject.weight_kg)  # as the therapist's view plans them
             visit = StudySession(subject_id=subject.id, kind="data_collection", status="finished",
                                  protocol="table8", ipg_settings=ipg,
                                  fixed_settings=dict(FIXED_DEFAULTS), source="simulator",
                                  hardware_notes="virtual Lokomat (gaitloop.sim)",
-                                 ended_at=utcnow())
+                                 started_at=start,
+                                 ended_at=start + timedelta(seconds=len(walks) * WALK_S))
             session.add(visit)
             session.flush()
-            for walk in walks:
+            for k, walk in enumerate(walks):
+                plan = planned[walk.index - 1]
+                began = start + timedelta(seconds=k * WALK_S)
                 cond = Condition(session_id=visit.id, index=walk.index,
                                  settings={**_settings_dict(walk.settings), **FIXED_DEFAULTS},
-                                 protocol_set=walk.index, label=walk.group)
+                                 protocol_set=walk.index,
+                                 label=deviation_label(plan.number, plan.deviation),
+                                 plan={**plan.plan_json(),
+                                       "ground_truth_index": float(walk.ground_truth),
+                                       "lgps_deg": float(walk.lgps_deg)},
+                                 created_at=began, started_at=began,
+                                 steady_at=began + timedelta(seconds=TRANSIENT_S),
+                                 ended_at=began + timedelta(seconds=WALK_S))
                 session.add(cond)
                 session.flush()
                 enc = encode_recording(walk.recording)

@@ -121,7 +121,7 @@ def collect(db: Session, flt: StudyFilter | None = None) -> ExportTables:
         plan = c.plan or {}
         R["conditions"].append({
             "condition": cond_no[c.id], "subject": sess_subject[c.session_id],
-            "set_index": c.protocol_set, "set_group": c.label,
+            "set_index": c.protocol_set, "set_group": plan.get("group") or c.label,
             **{k: c.settings.get(k) for k in SETTING_KEYS},
             **{k: c.settings.get(k) for k in FIXED_KEYS},
             "ground_truth_index": plan.get("ground_truth_index"),

@@ -122,7 +122,8 @@ TABLES: dict[str, dict[str, Any]] = {
             F("condition", "integer", "export-local condition number", required=True),
             F("subject", "string", "subject code"),
             F("set_index", "integer", "Table VIII set number (data collection)", "1"),
-            F("set_group", "string", "protocol group or label of the condition"),
+            F("set_group", "string", "protocol group of the set (e.g. initial, speed, "
+              "hip_rom+hip_offset); for a condition added by hand, its label"),
             *_settings_fields("", "setting "),
             F("guidance_force", "number", "guidance force (fixed)", "%"),
             F("pelvic", "number", "pelvic displacement (fixed)", "cm"),

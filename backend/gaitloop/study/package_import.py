@@ -47,6 +47,7 @@ from gaitloop.formats.signal_files import read_signal_csv, signal_path
 from gaitloop.formats.table_schemas import FIXED_KEYS, FORMAT, PHASE_CODES, TABLE_ORDER
 from gaitloop.formats.tables_csv import read_csv_table
 from gaitloop.runtime import audit
+from gaitloop.study.protocol_plans import deviation_label
 
 __all__ = ["ImportError_", "import_package", "read_package"]
 
@@ -88,6 +89,15 @@ def _free_number(db: Session, code: str) -> int | None:
         return None
     taken = db.scalar(select(User.id).where(User.person_number == int(digits)))
     return None if taken is not None else int(digits)
+
+
+def _condition_label(c: dict[str, Any]) -> str:
+    """The label a condition is shown with: a protocol set's is made from its plan, as when it
+    was planned here (``set_group`` holds the set's group code); otherwise ``set_group``."""
+    plan = c["plan"] or {}
+    if isinstance(plan.get("set"), int) and isinstance(plan.get("deviation"), dict):
+        return deviation_label(plan["set"], plan["deviation"])
+    return c["set_group"] or ""
 
 
 def _when(v: str | None) -> datetime | None:
@@ -149,7 +159,7 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
     for c in tables["conditions"]:
         settings = {k: c[k] for k in (*SETTING_KEYS, *FIXED_KEYS) if c[k] is not None}
         row = Condition(session_id=sess_id[c["session"]], index=c["index"], settings=settings,
-                        protocol_set=c["set_index"], label=c["set_group"] or "", plan=c["plan"],
+                        protocol_set=c["set_index"], label=_condition_label(c), plan=c["plan"],
                         created_at=_when(c["created_at"]), started_at=_when(c["started_at"]),
                         steady_at=_when(c["steady_at"]), ended_at=_when(c["ended_at"]))
         db.add(row)
