@@ -35,7 +35,7 @@ from gaitloop.study import (
 from gaitloop.study.session_walker import SessionWalkers
 from gaitloop.trials import device_endpoints
 from gaitloop.trials import endpoints as trial_endpoints
-from gaitloop.trials.engine import TrialEngine
+from gaitloop.trials.engine import RESUME_EVERY_S, TrialEngine
 from gaitloop.web.deps import check_request
 from gaitloop.web.errors import install_error_handlers
 
@@ -133,6 +133,8 @@ def start_background_services(app: FastAPI) -> None:
     if app.state.trial_engine is None:
 
         app.state.trial_engine = TrialEngine(app.state.session_factory)
+        # virtual trials an earlier run walked; with several processes, those of one that died
+        app.state.trial_engine.start_resuming(RESUME_EVERY_S if settings.workers > 1 else None)
     if app.state.session_walkers is None:
 
         app.state.session_walkers = SessionWalkers(app.state.session_factory)

@@ -79,6 +79,8 @@ TRIAL_EVENT_KINDS: MappingProxyType[str, str] = MappingProxyType({
     "response_logged": "The clinician answered the recommendation (✓, ✗ or ?).",
     "settings_applied": "New settings were applied; the next step's walk starts.",
     "device_settings": "The robot reported the settings it runs.",
+    "device_resumed": "The virtual device walks the trial again, from its current settings, "
+                      "after the app process that walked it stopped.",
     "ratings_logged": "The therapist's ratings of the walk were saved.",
     "physiological": "The therapist marked the gait physiological.",
     "trial_finished": "The trial ended (finished or aborted).",

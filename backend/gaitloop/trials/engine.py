@@ -21,6 +21,13 @@ Commands reach a running trial as persisted events (``settings_applied``, ``tria
 an apply handled by any app worker reaches the worker whose device is walking the subject.
 Samples of one external trial must reach one app process (sticky routing), because the sample
 buffer lives in memory; see docs/architecture.md.
+
+A virtual trial's device walks in the process that holds its lease
+(:mod:`gaitloop.trials.device_leases`). When that process stops, another one — or the same one,
+restarted — takes the lease and walks the trial again from its current settings
+(:meth:`TrialEngine.resume_virtual`, at start-up, and with several app processes every
+:data:`RESUME_EVERY_S`), with an
+audit entry and a ``device_resumed`` event, so a virtual trial never stalls silently.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy import bindparam, exists, func, update
+from sqlalchemy import bindparam, exists, func, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from gaitloop.core.features import extract_features
@@ -44,7 +51,7 @@ from gaitloop.db.base import UTCDateTime, utcnow
 from gaitloop.db.engine import mark_urgent, read_only
 from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialStep
 from gaitloop.formats.feature_json import features_to_json
-from gaitloop.runtime import events
+from gaitloop.runtime import audit, events
 from gaitloop.runtime.plot_feed import PlotFeed
 from gaitloop.runtime.recording_writer import (
     PendingRecording,
@@ -53,6 +60,7 @@ from gaitloop.runtime.recording_writer import (
 )
 from gaitloop.runtime.virtual_device import VirtualDevice, body_seed, virtual_body
 from gaitloop.trials.actions import current_step
+from gaitloop.trials.device_leases import DeviceLeases
 from gaitloop.trials.recommenders import (
     TrialContext,
     phase_ratings,
@@ -97,6 +105,7 @@ class _Runtime:
 
 
 COMPLETION_WORKERS = 2  # threads that turn completed measurements into recommendations
+RESUME_EVERY_S = 10.0  # how often a process looks for virtual trials nobody walks
 
 
 class TrialEngine:
@@ -117,6 +126,10 @@ class TrialEngine:
         self._completions = ThreadPoolExecutor(COMPLETION_WORKERS,
                                                thread_name_prefix="gaitloop-measure")
         self.recordings = RecordingWriter(factory)
+        bind = factory.kw["bind"]
+        self.leases = DeviceLeases(bind.engine.url.render_as_string(hide_password=False))
+        self._resuming: threading.Thread | None = None
+        self._closing = threading.Event()
         self._report_lost()  # what an earlier run committed but never stored (one query)
 
     # --- lifecycle ------------------------------------------------------------------------
@@ -139,9 +152,11 @@ class TrialEngine:
         with self._lock:
             return self._runtimes.setdefault(trial_id, rt)
 
-    def start_virtual(self, trial_id: int, seed: int | None = None) -> None:
-        """Walk the trial's subject on a virtual Lokomat."""
-
+    def start_virtual(self, trial_id: int, seed: int | None = None) -> bool:
+        """Walk the trial's subject on a virtual Lokomat; False if another process walks it."""
+        if not self.leases.claim(trial_id):
+            log.warning("trial %s: another app process walks its virtual device", trial_id)
+            return False
         rt = self.runtime(trial_id)
         # a read: this runs after the starting request's commit, on the event loop, and a write
         # transaction there would wait for SQLite's write lock while the request holding it
@@ -161,22 +176,79 @@ class TrialEngine:
         )
         rt.device = device
         device.start()
+        return True
+
+    def resume_virtual(self) -> list[int]:
+        """Walk again, from their current settings, the running virtual trials that no process
+        walks (their process stopped). Each resumed trial gets an audit entry and a
+        ``device_resumed`` event. Returns the trials this call resumed."""
+        for trial_id in self.leases.lost():  # PostgreSQL restarted: others may walk them now
+            log.warning("trial %s: the device lease was lost with its connection", trial_id)
+            self.stop(trial_id)
+        with read_only(self.factory) as session:
+            running = session.scalars(select(Trial.id).where(
+                Trial.state == "running", Trial.device == "virtual").order_by(Trial.id)).all()
+        resumed = []
+        for trial_id in running:
+            with self._lock:
+                rt = self._runtimes.get(trial_id)
+            if rt is not None and rt.device is not None or not self.leases.claim(trial_id):
+                continue
+            with self.factory.begin() as session:
+                trial = session.get(Trial, trial_id)
+                if trial is None or trial.state != "running":  # finished meanwhile
+                    self.leases.release(trial_id)
+                    continue
+                step = current_step(session, trial_id)
+                audit.record(session, audit.SYSTEM, "trial.device_resumed", "trial", trial_id,
+                             None, {"step": step.index, "settings": trial.current_settings})
+                events.publish(session, events.trial_stream(trial_id), "device_resumed",
+                               {"step": step.index, "settings": trial.current_settings})
+            log.info("trial %s: the virtual device walks again from step %s", trial_id,
+                     step.index)
+            self.start_virtual(trial_id)
+            resumed.append(trial_id)
+        return resumed
+
+    def start_resuming(self, every_s: float | None = None) -> None:
+        """Resume virtual trials now (the app does this at start-up), then every ``every_s``
+        seconds if given (several app processes: one that stops is not always restarted)."""
+        try:
+            self.resume_virtual()
+        except Exception:  # e.g. a database without the schema yet
+            log.exception("could not look for virtual trials to resume")
+        if every_s is None:
+            return
+
+        def loop() -> None:
+            while not self._closing.wait(every_s):
+                try:
+                    self.resume_virtual()
+                except Exception:  # the database is away: look again next time
+                    log.exception("could not look for virtual trials to resume")
+
+        self._resuming = threading.Thread(target=loop, name="gaitloop-resume", daemon=True)
+        self._resuming.start()
 
     def stop(self, trial_id: int) -> None:
         with self._lock:
             rt = self._runtimes.pop(trial_id, None)
-        if rt is None:
-            return
-        if rt.device is not None:
-            rt.device.stop(wait=True)
-        if rt.wake is not None:
-            events.get_bus().registry.remove(rt.wake)
+        if rt is not None:
+            if rt.device is not None:
+                rt.device.stop(wait=True)
+            if rt.wake is not None:
+                events.get_bus().registry.remove(rt.wake)
+        self.leases.release(trial_id)
 
     def close(self) -> None:
+        self._closing.set()
+        if self._resuming is not None:
+            self._resuming.join(timeout=30)
         for trial_id in list(self._runtimes):
             self.stop(trial_id)
         self._completions.shutdown(wait=True)
         self.recordings.close()  # stores what is queued
+        self.leases.close()
 
     def _report_lost(self) -> None:
         try:
@@ -213,6 +285,7 @@ class TrialEngine:
                 with self._lock:
                     self._runtimes.pop(rt.trial_id, None)
                 events.get_bus().registry.remove(rt.wake)
+                self.leases.release(rt.trial_id)
                 return None, True
         return settings, False
 
