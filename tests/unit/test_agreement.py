@@ -9,10 +9,15 @@ import numpy as np
 import pytest
 
 from gaitloop.core.agreement import (
+    LEVELS,
+    alpha_resampled,
     bootstrap_ci,
     cohen_weighted_kappa,
     exact_agreement,
+    exact_agreement_resampled,
+    kappa_resampled,
     krippendorff_alpha,
+    resample_indices,
     summary,
 )
 
@@ -90,3 +95,39 @@ def test_bootstrap_ci_brackets_the_estimate_and_is_seeded() -> None:
     s = summary(d, ["A", "B"], n_boot=100)
     assert s["n_units"] == 80 and len(s["pairs"]) == 1
     assert s["alpha_ci"][0] < s["alpha"] < s["alpha_ci"][1]
+
+
+@pytest.mark.parametrize("n_raters,n_units,seed", [(2, 40, 0), (3, 25, 1), (4, 12, 2), (2, 3, 3)])
+def test_resampled_statistics_equal_the_statistic_of_each_resample(
+        n_raters: int, n_units: int, seed: int) -> None:
+    """The batch statistics behind summary's intervals give, resample by resample, what the
+    scalar statistics give on the resampled matrix (with missing ratings and absent values)."""
+    rng = np.random.default_rng(seed)
+    a = rng.integers(1, 4, (n_raters, n_units)).astype(float)
+    a[rng.random(a.shape) < 0.25] = np.nan
+    n_boot = 60
+    idx = resample_indices(n_units, n_boot, seed)
+    draws = np.random.default_rng(seed)  # the draws bootstrap_ci makes with this seed
+    resamples = [a[:, draws.integers(0, n_units, n_units)] for _ in range(n_boot)]
+    batches = {level: alpha_resampled(a, idx, level) for level in LEVELS}
+    exact = exact_agreement_resampled(a, idx)
+    kappa = kappa_resampled(a[0], a[1], idx)
+    for b, m in enumerate(resamples):
+        for level in LEVELS:
+            np.testing.assert_allclose(batches[level][b], krippendorff_alpha(m, level),
+                                       atol=1e-12)
+        np.testing.assert_allclose(exact[b], exact_agreement(m), atol=1e-12)
+        np.testing.assert_allclose(kappa[b], cohen_weighted_kappa(m[0], m[1]), atol=1e-12)
+
+
+def test_summary_intervals_are_the_bootstrap_intervals() -> None:
+    rng = np.random.default_rng(7)
+    a = rng.integers(1, 4, (3, 30)).astype(float)
+    a[rng.random(a.shape) < 0.2] = np.nan
+    out = summary(a, ["A", "B", "C"], n_boot=200, seed=4)
+    np.testing.assert_allclose(out["alpha_ci"], bootstrap_ci(
+        a, lambda m: krippendorff_alpha(m, "ordinal"), n_boot=200, seed=6), atol=1e-12)
+    np.testing.assert_allclose(out["exact_ci"], bootstrap_ci(a, exact_agreement, n_boot=200,
+                                                             seed=5), atol=1e-12)
+    np.testing.assert_allclose(out["pairs"][0]["kappa_ci"], bootstrap_ci(
+        a, lambda m: cohen_weighted_kappa(m[0], m[1]), n_boot=200, seed=14), atol=1e-12)

@@ -33,11 +33,15 @@ import numpy as np
 
 __all__ = [
     "LEVELS",
+    "alpha_resampled",
     "bootstrap_ci",
     "cohen_weighted_kappa",
     "exact_agreement",
+    "exact_agreement_resampled",
+    "kappa_resampled",
     "krippendorff_alpha",
     "pairwise_kappas",
+    "resample_indices",
     "summary",
 ]
 
@@ -172,11 +176,7 @@ def bootstrap_ci(
     stats = np.empty(n_boot)
     for b in range(n_boot):
         stats[b] = statistic(a[:, rng.integers(0, n_units, n_units)])
-    stats = stats[~np.isnan(stats)]
-    if stats.size < n_boot / 2:
-        return float("nan"), float("nan")
-    lo, hi = np.quantile(stats, [(1 - confidence) / 2, (1 + confidence) / 2])
-    return float(lo), float(hi)
+    return _percentiles(stats, n_boot, confidence)
 
 
 def pairwise_kappas(
@@ -202,26 +202,138 @@ def _clean(v: float) -> float | None:
     return None if v is None or not np.isfinite(v) else float(v)
 
 
+def resample_indices(n_units: int, n_boot: int, seed: int) -> np.ndarray:
+    """The units drawn in each of ``n_boot`` bootstrap resamples of ``n_units`` units, shape
+    (n_boot, n_units): the draws :func:`bootstrap_ci` makes with the same seed."""
+    return np.random.default_rng(seed).integers(0, n_units, (n_boot, n_units))
+
+
+def _histograms(keys: np.ndarray, idx: np.ndarray, n_keys: int) -> np.ndarray:
+    """How often each key (0 … n_keys − 1, one per unit) occurs in each resample, shape
+    (n_boot, n_keys)."""
+    n_boot = idx.shape[0]
+    flat = (keys[idx] + n_keys * np.arange(n_boot)[:, None]).ravel()
+    return np.bincount(flat, minlength=n_boot * n_keys).reshape(n_boot, n_keys).astype(float)
+
+
+def _percentiles(stats: np.ndarray, n_boot: int, confidence: float) -> tuple[float, float]:
+    stats = stats[~np.isnan(stats)]
+    if stats.size < n_boot / 2:
+        return float("nan"), float("nan")
+    lo, hi = np.quantile(stats, [(1 - confidence) / 2, (1 + confidence) / 2])
+    return float(lo), float(hi)
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+
+
+def exact_agreement_resampled(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """:func:`exact_agreement` of every resample at once; ``idx`` from
+    :func:`resample_indices`, shape (n_boot, units) → (n_boot,)."""
+    agree = np.zeros(a.shape[1])
+    total = np.zeros(a.shape[1])
+    for i in range(a.shape[0]):
+        for j in range(i + 1, a.shape[0]):
+            both = ~np.isnan(a[i]) & ~np.isnan(a[j])
+            total += both
+            agree += both & (a[i] == a[j])
+    return _ratio(agree[idx].sum(axis=1), total[idx].sum(axis=1))
+
+
+def _kappa_weights(k: int, weights: str) -> np.ndarray:
+    d = np.abs(np.subtract.outer(np.arange(k), np.arange(k))) / max(k - 1, 1)
+    if weights == "linear":
+        return d
+    if weights == "quadratic":
+        return d**2
+    if weights == "none":
+        return (d > 0).astype(float)
+    raise ValueError("weights must be 'linear', 'quadratic' or 'none'")
+
+
+def kappa_resampled(x: np.ndarray, y: np.ndarray, idx: np.ndarray,
+                    categories: Sequence[float] = (1, 2, 3),
+                    weights: str = "linear") -> np.ndarray:
+    """:func:`cohen_weighted_kappa` of two raters' rows in every resample at once, (n_boot,).
+    Values outside ``categories`` are refused by :func:`cohen_weighted_kappa` on the data."""
+    cats = np.sort(np.asarray(categories, dtype=float))
+    k = cats.size
+    both = ~np.isnan(x) & ~np.isnan(y)
+    xi = np.clip(np.searchsorted(cats, np.nan_to_num(x)), 0, k - 1)
+    yi = np.clip(np.searchsorted(cats, np.nan_to_num(y)), 0, k - 1)
+    cell = np.where(both, xi * k + yi, k * k)  # the last key: not rated by both
+    obs = _histograms(cell, idx, k * k + 1)[:, :-1].reshape(-1, k, k)
+    n = obs.sum(axis=(1, 2))
+    obs = obs / np.where(n > 0, n, 1.0)[:, None, None]
+    exp = obs.sum(axis=2)[:, :, None] * obs.sum(axis=1)[:, None, :]
+    w = _kappa_weights(k, weights)
+    de = (w * exp).sum(axis=(1, 2))
+    kappa = 1.0 - _ratio((w * obs).sum(axis=(1, 2)), de)
+    return np.where(n > 0, kappa, np.nan)
+
+
+def alpha_resampled(a: np.ndarray, idx: np.ndarray, level: str = "ordinal") -> np.ndarray:
+    """:func:`krippendorff_alpha` of every resample at once, (n_boot,). A unit's share of the
+    coincidence matrix depends only on how many raters gave it each value, so a resample's
+    matrix is the sum of its units' shares, counted by kind of unit; a value that no unit of a
+    resample has adds nothing."""
+    values = np.unique(a[~np.isnan(a)])
+    if values.size == 0:
+        return np.full(idx.shape[0], np.nan)
+    per_unit = (a.T[:, :, None] == values[None, None, :]).sum(axis=1)  # (units, V)
+    kinds, kind_of = np.unique(per_unit, axis=0, return_inverse=True)
+    kinds = kinds.astype(float)
+    m = kinds.sum(axis=1)
+    share = np.zeros((len(kinds), values.size, values.size))
+    pairable = m >= 2
+    pk, mk = kinds[pairable], m[pairable]
+    share[pairable] = (pk[:, :, None] * pk[:, None, :]
+                       - pk[:, :, None] * np.eye(values.size)) / (mk - 1)[:, None, None]
+    counts = _histograms(kind_of.ravel(), idx, len(kinds))
+    coinc = (counts @ share.reshape(len(kinds), -1)).reshape(-1, values.size, values.size)
+    n_c = coinc.sum(axis=2)
+    n = n_c.sum(axis=1)
+    if level == "ordinal":
+        cum = np.cumsum(n_c, axis=1)
+        ix = np.arange(values.size)
+        lo, hi = np.minimum.outer(ix, ix), np.maximum.outer(ix, ix)
+        d2 = (cum[:, hi] - (cum[:, lo] - n_c[:, lo]) - (n_c[:, lo] + n_c[:, hi]) / 2.0) ** 2
+    else:
+        d2 = np.broadcast_to(_delta2(values, n_c[0], level), coinc.shape)
+    d_o = _ratio((coinc * d2).sum(axis=(1, 2)), n)
+    d_e = _ratio((n_c[:, :, None] * n_c[:, None, :] * d2).sum(axis=(1, 2)), n * (n - 1))
+    alpha = 1.0 - _ratio(d_o, d_e)
+    return np.where((n > 1) & (d_e > 0), alpha, np.nan)
+
+
 def summary(
     data: Any, names: Sequence[str], *, n_boot: int = 1000, seed: int = 0,
     weights: str = "linear", confidence: float = 0.95, categories: Sequence[float] = (1, 2, 3),
 ) -> dict[str, Any]:
     """Exact agreement, pairwise weighted kappas and ordinal α, each with a bootstrap CI.
 
-    Returns JSON-ready numbers (None where undefined).
+    The intervals are those of :func:`bootstrap_ci` (same resamples for the same seeds), with
+    every resample's statistic computed at once. Returns JSON-ready numbers (None where
+    undefined).
     """
     a = _matrix(data)
     pairable = int((np.sum(~np.isnan(a), axis=0) >= 2).sum())
+    n_units = a.shape[1]
 
-    def ci(stat: Callable[[np.ndarray], float], offset: int) -> list[float | None]:
-        lo, hi = bootstrap_ci(a, stat, n_boot=n_boot, confidence=confidence, seed=seed + offset)
+    def ci(stat: Callable[[np.ndarray], np.ndarray], offset: int) -> list[float | None]:
+        if n_units < 2 or n_boot < 1:
+            return [None, None]
+        lo, hi = _percentiles(stat(resample_indices(n_units, n_boot, seed + offset)), n_boot,
+                              confidence)
         return [_clean(lo), _clean(hi)]
 
     pairs = []
     for p_i, p in enumerate(pairwise_kappas(a, names, weights, categories)):
         i, j = names.index(p["raters"][0]), names.index(p["raters"][1])
-        p["kappa_ci"] = ci(lambda m, i=i, j=j: cohen_weighted_kappa(m[i], m[j], categories,
-                                                                    weights), 10 + p_i)
+        p["kappa_ci"] = ci(lambda c, i=i, j=j: kappa_resampled(a[i], a[j], c, categories,
+                                                               weights), 10 + p_i)
         p["exact"] = _clean(p["exact"])
         p["kappa"] = _clean(p["kappa"])
         pairs.append(p)
@@ -229,9 +341,9 @@ def summary(
         "n_units": pairable,
         "n_raters": int(a.shape[0]),
         "exact": _clean(exact_agreement(a)),
-        "exact_ci": ci(exact_agreement, 1),
+        "exact_ci": ci(lambda c: exact_agreement_resampled(a, c), 1),
         "alpha": _clean(krippendorff_alpha(a, "ordinal")),
-        "alpha_ci": ci(lambda m: krippendorff_alpha(m, "ordinal"), 2),
+        "alpha_ci": ci(lambda c: alpha_resampled(a, c, "ordinal"), 2),
         "pairs": pairs,
         "weights": weights,
         "confidence": confidence,
