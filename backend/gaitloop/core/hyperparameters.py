@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict, StrictInt
 
-__all__ = ["Hyperparameters"]
+from .stored import STORED_CONFIG, Number, StoredForm
+
+__all__ = ["STORED_HYPERPARAMETERS", "Hyperparameters"]
 
 
 @dataclass(frozen=True)
@@ -31,13 +34,15 @@ class Hyperparameters:
         eps: W ⪯ −εI margin.
     """
 
-    levels: int = 3
-    l1_quadratic: float = 1.0
-    l1_linear: float = 1.0
-    l1_steady: float = 10.0
-    alpha: float = 1.0
-    beta: float = 0.03
-    eps: float = 1e-6
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    levels: StrictInt = 3
+    l1_quadratic: Number = 1.0
+    l1_linear: Number = 1.0
+    l1_steady: Number = 10.0
+    alpha: Number = 1.0
+    beta: Number = 0.03
+    eps: Number = 1e-6
 
     def __post_init__(self) -> None:
         if self.levels not in (2, 3):
@@ -52,8 +57,16 @@ class Hyperparameters:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The stored form (``models.hyperparameters``, and ``hyper`` of a stored model): the
+        fields by name."""
+        return STORED_HYPERPARAMETERS.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Hyperparameters:
-        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+        """Read the stored form: missing keys take the defaults, unknown keys are refused
+        (:class:`~.stored.StoredFormatError`)."""
+        return STORED_HYPERPARAMETERS.load(d)
+
+
+STORED_HYPERPARAMETERS: StoredForm[Hyperparameters] = StoredForm(Hyperparameters,
+                                                                 "hyperparameters")

@@ -2,7 +2,9 @@
 
 ``train_model`` is Algorithm 1 (training) of the paper; ``TrainedModel.recommend`` is one step of
 its online part. ``to_dict`` / ``from_dict`` give a JSON-serialisable, lossless form (floats are
-written with ``float.__repr__`` precision through ``tolist``).
+written with ``float.__repr__`` precision through ``tolist``): the typed stored form
+:data:`STORED_MODEL` (format :data:`FORMAT_VERSION`, :mod:`gaitloop.core.stored`), which refuses
+unknown keys at any depth and another format version.
 """
 
 from __future__ import annotations
@@ -13,25 +15,30 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict, Field
 
 from .control import Bounds, Recommendation, recommend
 from .dataset import Dataset
 from .fitting import Progress, fit_rewards, fitter_for, unique_conditions
-from .forward import ForwardBundle
+from .forward.bundle import StoredBundle
 from .hyperparameters import Hyperparameters
 from .phases import PHASES
 from .reward import RewardFitter, RewardModel
 from .scaling import Scaler
 from .settings import normalise
 from .steady_state import SteadyStateModel, fit_steady_state
+from .stored import OMIT_NONE, STORED_CONFIG, StoredForm, Versioned
 
-__all__ = ["FORMAT_VERSION", "Hyperparameters", "Progress", "TrainedModel", "fit_parts", "fit_rewards",
-           "fit_steady", "fitter_for", "train_model", "unique_conditions"]
+__all__ = ["FORMAT_VERSION", "STORED_MODEL", "Hyperparameters", "Progress", "TrainedModel",
+           "fit_parts", "fit_rewards", "fit_steady", "fitter_for", "train_model",
+           "unique_conditions"]
 
 FORMAT_VERSION = 1
+"""Version of a stored trained model (``models.parameters``); a stored model without a
+``format`` key is read as this version."""
 
 _FITTERS: list[dict[int, RewardFitter]] = [{} for _ in range(2)]  # one cache per thread slot
 _FITTER_LOCK = threading.Lock()
@@ -54,13 +61,16 @@ class TrainedModel:
             None for a model trained without it.
     """
 
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
     scaler: Scaler
-    rewards: tuple[RewardModel, ...]
+    rewards: Annotated[tuple[RewardModel, ...],
+                       Field(min_length=len(PHASES), max_length=len(PHASES))]
     steady_state: SteadyStateModel
     hyper: Hyperparameters
     meta: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
-    forward: ForwardBundle | None = None
+    forward: Annotated[StoredBundle | None, OMIT_NONE] = None
 
     @property
     def version(self) -> str | None:
@@ -101,36 +111,21 @@ class TrainedModel:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        out = {
-            "format": FORMAT_VERSION,
-            "scaler": self.scaler.to_dict(),
-            "rewards": [rm.to_dict() for rm in self.rewards],
-            "steady_state": self.steady_state.to_dict(),
-            "hyper": self.hyper.to_dict(),
-            "meta": dict(self.meta),
-            "metrics": dict(self.metrics),
-        }
-        if self.forward is not None:
-            out["forward"] = self.forward.to_dict()
-        return out
+        """The stored form: {"format": FORMAT_VERSION, "scaler", "rewards", "steady_state",
+        "hyper", "meta", "metrics"} and "forward" when there is a bundle."""
+        return STORED_MODEL.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> TrainedModel:
-        if int(d.get("format", FORMAT_VERSION)) != FORMAT_VERSION:
-            raise ValueError(f"unsupported model format {d.get('format')!r}")
-        rewards = tuple(RewardModel.from_dict(r) for r in d["rewards"])
-        if len(rewards) != len(PHASES):
-            raise ValueError(f"a model needs {len(PHASES)} reward models, got {len(rewards)}")
-        forward = None if d.get("forward") is None else ForwardBundle.from_dict(d["forward"])
-        return cls(
-            scaler=Scaler.from_dict(d["scaler"]),
-            rewards=rewards,
-            steady_state=SteadyStateModel.from_dict(d["steady_state"]),
-            hyper=Hyperparameters.from_dict(d["hyper"]),
-            meta=dict(d.get("meta", {})),
-            metrics=dict(d.get("metrics", {})),
-            forward=forward,
-        )
+        """Read a stored model; another format version, unknown keys at any depth or missing
+        parts are refused (:class:`~gaitloop.core.stored.StoredFormatError`, a ValueError)."""
+        return STORED_MODEL.load(d)
+
+
+STORED_MODEL: StoredForm[TrainedModel] = StoredForm(
+    Annotated[TrainedModel, Versioned(FORMAT_VERSION, "model", ": train a new model version",
+                                      missing_ok=True)],
+    "model")
 
 
 def fit_steady(dataset: Dataset, X: np.ndarray, hyper: Hyperparameters) -> SteadyStateModel:

@@ -28,13 +28,15 @@ rows can be passed once with their count (:func:`gaitloop.core.fitting.merge_row
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict
 
 from .reward_ipm import solve_ipm
+from .stored import STORED_CONFIG, FloatMatrix, FloatVector, Int, StoredForm
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -49,6 +51,7 @@ __all__ = [
     "MIN_SAMPLES",
     "SOLVERS",
     "SOLVER_OPTIONS",
+    "STORED_REWARD",
     "RewardFitError",
     "RewardFitter",
     "RewardModel",
@@ -140,10 +143,12 @@ class RewardModel:
         eps: the definiteness margin ε.
     """
 
-    W: np.ndarray
-    w: np.ndarray
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    W: FloatMatrix
+    w: FloatVector
     b: float
-    levels: int = 3
+    levels: Int = 3
     objective: float = float("nan")
     eps: float = 1e-6
     meta: dict[str, Any] = field(default_factory=dict)
@@ -169,27 +174,16 @@ class RewardModel:
         return -np.linalg.solve(self.W, self.w)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "W": self.W.tolist(),
-            "w": self.w.tolist(),
-            "b": float(self.b),
-            "levels": int(self.levels),
-            "objective": float(self.objective),
-            "eps": float(self.eps),
-            "meta": dict(self.meta),
-        }
+        """The stored form: {"W", "w", "b", "levels", "objective", "eps", "meta"}."""
+        return STORED_REWARD.dump(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RewardModel:
-        return cls(
-            W=np.asarray(d["W"], dtype=float),
-            w=np.asarray(d["w"], dtype=float),
-            b=float(d["b"]),
-            levels=int(d.get("levels", 3)),
-            objective=float(d.get("objective", float("nan"))),
-            eps=float(d.get("eps", 1e-6)),
-            meta=dict(d.get("meta", {})),
-        )
+    def from_dict(cls, d: Mapping[str, Any]) -> RewardModel:
+        """Read the stored form; unknown keys are refused (:class:`~.stored.StoredFormatError`)."""
+        return STORED_REWARD.load(d)
+
+
+STORED_REWARD: StoredForm[RewardModel] = StoredForm(RewardModel, "reward model")
 
 
 def map_ratings(ratings: np.ndarray, levels: int) -> np.ndarray:
@@ -401,7 +395,7 @@ class RewardFitter:
         status = self._solve()
         assert problem.status == status
         return np.asarray(self.W.value, dtype=float), np.asarray(self.w.value, dtype=float), \
-            float(self.b.value), status
+            float(np.asarray(self.b.value, dtype=float)), status
 
     def _solve(self) -> str:
         import cvxpy as cp

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict
 
-__all__ = ["DEFAULT_STD_FLOOR", "Scaler"]
+from .stored import STORED_CONFIG, FloatArray, StoredForm
+
+__all__ = ["DEFAULT_STD_FLOOR", "STORED_SCALER", "Scaler"]
 
 DEFAULT_STD_FLOOR = 1e-8
 
@@ -23,8 +27,10 @@ class Scaler:
         std_floor: the floor used when fitting.
     """
 
-    mean: np.ndarray
-    std: np.ndarray
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    mean: FloatArray
+    std: FloatArray
     std_floor: float = DEFAULT_STD_FLOOR
 
     @classmethod
@@ -56,16 +62,13 @@ class Scaler:
         return self._check(X_scaled) * self.std + self.mean
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "mean": self.mean.tolist(),
-            "std": self.std.tolist(),
-            "std_floor": self.std_floor,
-        }
+        """The stored form: {"mean", "std", "std_floor"} (arrays as nested lists)."""
+        return STORED_SCALER.dump(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Scaler:
-        return cls(
-            np.asarray(d["mean"], dtype=float),
-            np.asarray(d["std"], dtype=float),
-            float(d.get("std_floor", DEFAULT_STD_FLOOR)),
-        )
+    def from_dict(cls, d: Mapping[str, Any]) -> Scaler:
+        """Read the stored form; unknown keys are refused (:class:`~.stored.StoredFormatError`)."""
+        return STORED_SCALER.load(d)
+
+
+STORED_SCALER: StoredForm[Scaler] = StoredForm(Scaler, "scaler")

@@ -15,14 +15,18 @@ polished by at most ``max_sweeps`` coordinate-descent sweeps, which restores exa
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
+from pydantic import ConfigDict
 
-__all__ = ["SteadyStateFitError", "SteadyStateModel", "fit_steady_state"]
+from .stored import STORED_CONFIG, FloatMatrix, FloatVector, Int, StoredForm
+
+__all__ = ["STORED_STEADY_STATE", "SteadyStateFitError", "SteadyStateModel", "fit_steady_state"]
 
 
 class SteadyStateFitError(ValueError):
@@ -40,10 +44,12 @@ class SteadyStateModel:
         iterations: coordinate-descent sweeps.
     """
 
-    M: np.ndarray
-    intercept: np.ndarray
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    M: FloatMatrix
+    intercept: FloatVector
     l1: float = 0.0
-    iterations: int = 0
+    iterations: Int = 0
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Normalised settings for stacked scaled features: (48,) → (7,), (N, 48) → (N, 7).
@@ -56,21 +62,17 @@ class SteadyStateModel:
         return X @ self.M.T + self.intercept
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "M": self.M.tolist(),
-            "intercept": self.intercept.tolist(),
-            "l1": float(self.l1),
-            "iterations": int(self.iterations),
-        }
+        """The stored form: {"M", "intercept", "l1", "iterations"}."""
+        return STORED_STEADY_STATE.dump(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> SteadyStateModel:
-        return cls(
-            np.asarray(d["M"], dtype=float),
-            np.asarray(d["intercept"], dtype=float),
-            float(d.get("l1", 0.0)),
-            int(d.get("iterations", 0)),
-        )
+    def from_dict(cls, d: Mapping[str, Any]) -> SteadyStateModel:
+        """Read the stored form; unknown keys are refused (:class:`~.stored.StoredFormatError`)."""
+        return STORED_STEADY_STATE.load(d)
+
+
+STORED_STEADY_STATE: StoredForm[SteadyStateModel] = StoredForm(SteadyStateModel,
+                                                               "steady-state model")
 
 
 def fit_steady_state(

@@ -3,29 +3,33 @@
 :class:`ForwardBundle` (``TrainedModel.forward``): the forward model (:mod:`.model`), the
 configuration (:mod:`.config`), the subject-IPG estimator (:mod:`.ipg`), the ratings likelihood of
 its posterior (:mod:`.posterior`), and an ensemble of bootstrap-over-subjects members for the
-confidence. Stored as JSON with a ``format`` version; a bundle of another format, or with keys
-this version does not know, is refused (the model version must be retrained).
+confidence. Stored as JSON with a ``format`` version (:data:`STORED_BUNDLE`, the typed stored
+form of :mod:`gaitloop.core.stored`); a bundle of another format, or with keys this version does
+not know, is refused (the model version must be retrained).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
-from typing import Any, Protocol, TypeVar
+from dataclasses import Field, dataclass, field, replace
+from typing import Annotated, Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
+from pydantic import ConfigDict
 
 from ..dataset import Dataset
 from ..fitting import fit_rewards, fitter_for, unique_conditions
 from ..hyperparameters import Hyperparameters
 from ..reward import RewardFitter, RewardModel
 from ..settings import normalise
-from .config import ForwardConfig, check_keys
+from ..stored import STORED_CONFIG, Int, StoredForm, Versioned
+from .config import ForwardConfig
 from .ipg import IpgModel, fit_ipg
 from .model import ForwardModel, fit_forward
 from .posterior import RatingLikelihood, fit_rating_likelihood
 
-__all__ = ["BUNDLE_FORMAT", "ForwardBundle", "ForwardMember", "TrainedLike", "train_forward"]
+__all__ = ["BUNDLE_FORMAT", "STORED_BUNDLE", "ForwardBundle", "ForwardMember", "StoredBundle",
+           "TrainedLike", "train_forward"]
 
 BUNDLE_FORMAT = 2
 """Version of the stored bundle: 2 is the shipped strategy (IPG estimator, likelihood and
@@ -37,19 +41,20 @@ class ForwardMember:
     """One model of the ensemble: reward models, forward model and IPG estimator, fitted on a
     bootstrap resample of the training subjects (the scaler is the trained model's)."""
 
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
     rewards: tuple[RewardModel, ...]
     forward: ForwardModel
     ipg: IpgModel
 
     def to_dict(self) -> dict[str, Any]:
-        return {"rewards": [r.to_dict() for r in self.rewards], "forward": self.forward.to_dict(),
-                "ipg": self.ipg.to_dict()}
+        """The stored form: {"rewards", "forward", "ipg"}."""
+        return STORED_MEMBER.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ForwardMember:
-        check_keys(d, ("rewards", "forward", "ipg"), "forward ensemble member")
-        return cls(tuple(RewardModel.from_dict(r) for r in d["rewards"]),
-                   ForwardModel.from_dict(d["forward"]), IpgModel.from_dict(d["ipg"]))
+        """Read the stored form; unknown keys are refused."""
+        return STORED_MEMBER.load(d)
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,8 @@ class ForwardBundle:
         levels: their rating scale S (None: the model's).
     """
 
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
     forward: ForwardModel
     ipg: IpgModel
     posterior: RatingLikelihood
@@ -75,39 +82,41 @@ class ForwardBundle:
     members: tuple[ForwardMember, ...] = ()
     meta: dict[str, Any] = field(default_factory=dict)
     rewards: tuple[RewardModel, ...] | None = None
-    levels: int | None = None
+    levels: Int | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": BUNDLE_FORMAT, "forward": self.forward.to_dict(), "ipg": self.ipg.to_dict(),
-                "posterior": self.posterior.to_dict(), "config": self.config.to_dict(),
-                "members": [m.to_dict() for m in self.members], "meta": dict(self.meta),
-                "rewards": None if self.rewards is None else [r.to_dict() for r in self.rewards],
-                "levels": self.levels}
+        """The stored form: {"format": BUNDLE_FORMAT, "forward", "ipg", "posterior", "config",
+        "members", "meta", "rewards", "levels"}."""
+        return STORED_BUNDLE.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ForwardBundle:
-        if d.get("format") != BUNDLE_FORMAT:
-            raise ValueError(f"the stored forward model has format {d.get('format')!r}, this version "
-                             f"reads format {BUNDLE_FORMAT}: retrain the model version")
-        check_keys(d, ("format", "forward", "ipg", "posterior", "config", "members", "meta",
-                       "rewards", "levels"), "forward model")
-        rw = d.get("rewards")
-        return cls(ForwardModel.from_dict(d["forward"]), IpgModel.from_dict(d["ipg"]),
-                   RatingLikelihood.from_dict(d["posterior"]),
-                   ForwardConfig.from_dict(d.get("config", {})),
-                   tuple(ForwardMember.from_dict(m) for m in d.get("members", [])),
-                   dict(d.get("meta", {})),
-                   None if rw is None else tuple(RewardModel.from_dict(r) for r in rw),
-                   None if d.get("levels") is None else int(d["levels"]))
+        """Read the stored form; another format, or unknown keys anywhere in it, are refused
+        (:class:`~gaitloop.core.stored.StoredFormatError`, a ValueError)."""
+        return STORED_BUNDLE.load(d)
+
+
+StoredBundle = Annotated[ForwardBundle, Versioned(BUNDLE_FORMAT, "forward model",
+                                                  ": retrain the model version")]
+"""A forward bundle with its format version, as stored (also inside a trained model)."""
+STORED_MEMBER: StoredForm[ForwardMember] = StoredForm(ForwardMember, "forward ensemble member")
+STORED_BUNDLE: StoredForm[ForwardBundle] = StoredForm(StoredBundle, "forward model")
 
 
 class TrainedLike(Protocol):
     """What the forward strategy reads of a trained model (:class:`gaitloop.core.model.
-    TrainedModel`, which holds the bundle and so cannot be imported here)."""
+    TrainedModel`, which holds the bundle and so cannot be imported here): a dataclass."""
 
-    hyper: Hyperparameters
-    rewards: tuple[RewardModel, ...]
-    forward: ForwardBundle | None
+    __dataclass_fields__: ClassVar[dict[str, Field[Any]]]
+
+    @property
+    def hyper(self) -> Hyperparameters: ...
+
+    @property
+    def rewards(self) -> tuple[RewardModel, ...]: ...
+
+    @property
+    def forward(self) -> ForwardBundle | None: ...
 
     @property
     def version(self) -> str | None: ...

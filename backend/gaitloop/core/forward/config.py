@@ -6,22 +6,17 @@ grid steps per setting (SETTINGS order); ``target_tol`` and ``posterior_sd`` in 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict, StrictInt
 
 from ..settings import N_SETTINGS
+from ..stored import STORED_CONFIG, Number, StoredForm
 
-__all__ = ["ForwardConfig", "check_keys"]
-
-
-def check_keys(d: Mapping[str, Any], allowed: Iterable[str], what: str) -> None:
-    """Raise ValueError naming the first key of ``d`` that is not ``allowed`` (stored data)."""
-    unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        raise ValueError(f"{what}: unknown key {unknown[0]!r}")
+__all__ = ["STORED_FORWARD_CONFIG", "ForwardConfig"]
 
 
 @dataclass(frozen=True)
@@ -58,22 +53,24 @@ class ForwardConfig:
             values with a stop, 12 reached most.
     """
 
-    margin: float = 0.1
-    min_gain: float = 0.05
-    min_gain_rated: float = -1.0
-    cap: float = 0.25
-    step_cost: float = 0.02
-    max_steps: tuple[int, ...] = (2, 2, 2, 2, 2, 2, 3)
-    min_steps: tuple[int, ...] = (1, 1, 1, 1, 1, 1, 2)
-    unsure_below: float = 0.6
-    l2: float = 1.0
-    ipg_l2: float = 1.0
-    offset_prior: float = 2.0
-    keep_weight: float = 1.0
-    target_tol: float = 0.5
-    ipg_pool: int = 2
-    posterior_sd: float = 0.5
-    patience: int | None = 12
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    margin: Number = 0.1
+    min_gain: Number = 0.05
+    min_gain_rated: Number = -1.0
+    cap: Number = 0.25
+    step_cost: Number = 0.02
+    max_steps: tuple[StrictInt, ...] = (2, 2, 2, 2, 2, 2, 3)
+    min_steps: tuple[StrictInt, ...] = (1, 1, 1, 1, 1, 1, 2)
+    unsure_below: Number = 0.6
+    l2: Number = 1.0
+    ipg_l2: Number = 1.0
+    offset_prior: Number = 2.0
+    keep_weight: Number = 1.0
+    target_tol: Number = 0.5
+    ipg_pool: StrictInt = 2
+    posterior_sd: Number = 0.5
+    patience: StrictInt | None = 12
 
     def __post_init__(self) -> None:
         for name in ("margin", "min_gain", "min_gain_rated"):
@@ -96,19 +93,13 @@ class ForwardConfig:
             raise ValueError(f"ForwardConfig.patience must be ≥ 1 or None, got {self.patience!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["max_steps"], d["min_steps"] = list(self.max_steps), list(self.min_steps)
-        return d
+        """The stored form: the fields by name (``max_steps``/``min_steps`` as lists)."""
+        return STORED_FORWARD_CONFIG.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ForwardConfig:
         """The stored configuration; unknown keys are refused, missing ones take the defaults."""
-        check_keys(d, (f.name for f in fields(cls)), "forward configuration")
-        kw = dict(d)
-        for k in ("max_steps", "min_steps"):
-            if k in kw and isinstance(kw[k], list):
-                kw[k] = tuple(kw[k])
-        return cls(**kw)
+        return STORED_FORWARD_CONFIG.load(d)
 
 
 def _number(name: str, v: Any) -> float:
@@ -130,3 +121,7 @@ def _steps(name: str, v: Any) -> tuple[int, ...]:
     if min(out) < 1:
         raise ValueError(f"ForwardConfig.{name} must be ≥ 1 grid step for every setting, got {v!r}")
     return out
+
+
+STORED_FORWARD_CONFIG: StoredForm[ForwardConfig] = StoredForm(ForwardConfig,
+                                                              "forward configuration")

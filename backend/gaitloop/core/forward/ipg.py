@@ -31,11 +31,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict
 
-__all__ = ["IpgModel", "fit_ipg"]
+from ..stored import OMIT_NONE, STORED_CONFIG, FloatMatrix, FloatVector, StoredForm
+
+__all__ = ["STORED_IPG", "IpgModel", "fit_ipg"]
 
 
 @dataclass(frozen=True)
@@ -43,12 +46,15 @@ class IpgModel:
     """p̃ ≈ m + Bᵀ ((z − μ)/σ) with z = [x48, s̃] (55,); the ``body`` companion (or None) is the
     same with z = [x48, s̃, height_m, mass_kg] (57,)."""
 
-    mu: np.ndarray  # (55,) — (57,) for a body companion
-    sd: np.ndarray  # (55,)
-    m: np.ndarray  # (7,)
-    B: np.ndarray  # (55, 7)
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    mu: FloatVector  # (55,) — (57,) for a body companion
+    sd: FloatVector  # (55,)
+    m: FloatVector  # (7,)
+    B: FloatMatrix  # (55, 7)
     l2: float = 1.0
-    body: IpgModel | None = None  # fitted with height and mass as two more regressors
+    # fitted with height and mass as two more regressors; not stored when None
+    body: Annotated[IpgModel | None, OMIT_NONE] = None
 
     def predict(self, x48: np.ndarray, s_norm: np.ndarray,
                 body: tuple[float, float] | None = None) -> np.ndarray:
@@ -64,17 +70,16 @@ class IpgModel:
         return np.clip(self.m + ((z - self.mu) / self.sd) @ self.B, 0.0, 1.0)
 
     def to_dict(self) -> dict[str, Any]:
-        d = {"mu": self.mu.tolist(), "sd": self.sd.tolist(), "m": self.m.tolist(),
-             "B": self.B.tolist(), "l2": float(self.l2)}
-        if self.body is not None:
-            d["body"] = self.body.to_dict()
-        return d
+        """The stored form: {"mu", "sd", "m", "B", "l2"} and "body" when there is one."""
+        return STORED_IPG.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> IpgModel:
-        return cls(np.asarray(d["mu"], float), np.asarray(d["sd"], float),
-                   np.asarray(d["m"], float), np.asarray(d["B"], float), float(d["l2"]),
-                   None if d.get("body") is None else cls.from_dict(d["body"]))
+        """Read the stored form; unknown keys are refused."""
+        return STORED_IPG.load(d)
+
+
+STORED_IPG: StoredForm[IpgModel] = StoredForm(IpgModel, "IPG estimator")
 
 
 def fit_ipg(X48: np.ndarray, s_norm: np.ndarray, p_norm: np.ndarray, *, l2: float = 1.0,

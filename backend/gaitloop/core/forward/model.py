@@ -15,22 +15,26 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict
 
 from ..settings import N_SETTINGS
+from ..stored import STORED_CONFIG, FloatMatrix, FloatVector, StoredForm
 
-__all__ = ["ForwardModel", "fit_forward"]
+__all__ = ["STORED_FORWARD_MODEL", "ForwardModel", "fit_forward"]
 
 
 @dataclass(frozen=True)
 class ForwardModel:
     """x ≈ a_subject + J0 (s̃ − ref) + Q (s̃ − ref)² on stacked scaled features (48)."""
 
-    ref: np.ndarray  # (7,) normalised reference settings
-    J0: np.ndarray  # (48, 7)
-    Q: np.ndarray  # (48, 7)
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    ref: FloatVector  # (7,) normalised reference settings
+    J0: FloatMatrix  # (48, 7)
+    Q: FloatMatrix  # (48, 7)
     l2: float = 1.0
     r2: float | None = None  # within-subject R² on the training data (diagnostic)
 
@@ -49,13 +53,16 @@ class ForwardModel:
         return np.asarray(x_now).reshape(-1) + self.f(s_new) - self.f(s_now)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ref": self.ref.tolist(), "J0": self.J0.tolist(), "Q": self.Q.tolist(),
-                "l2": float(self.l2), "r2": self.r2}
+        """The stored form: {"ref", "J0", "Q", "l2", "r2"}."""
+        return STORED_FORWARD_MODEL.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ForwardModel:
-        return cls(np.asarray(d["ref"], float), np.asarray(d["J0"], float),
-                   np.asarray(d["Q"], float), float(d["l2"]), d.get("r2"))
+        """Read the stored form; unknown keys are refused."""
+        return STORED_FORWARD_MODEL.load(d)
+
+
+STORED_FORWARD_MODEL: StoredForm[ForwardModel] = StoredForm(ForwardModel, "forward model")
 
 
 def _ridge_within(
@@ -83,7 +90,7 @@ def _ridge_within(
 
 
 def fit_forward(
-    X: np.ndarray, s_norm: np.ndarray, subject: Sequence[str], *, l2: float = 1.0
+    X: np.ndarray, s_norm: np.ndarray, subject: Sequence[str] | np.ndarray, *, l2: float = 1.0
 ) -> ForwardModel:
     """Ridge fit of the forward model with subject fixed effects.
 

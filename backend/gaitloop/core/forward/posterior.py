@@ -36,16 +36,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import ConfigDict
 from scipy.optimize import minimize
 from scipy.special import expit, log_expit
 
 from ..recommendation import StepContext
 from ..settings import N_SETTINGS, SETTING_HI, SETTING_LO, SETTING_STEPS
+from ..stored import STORED_CONFIG, FloatMatrix, FloatVector, StoredForm
 
-__all__ = ["RatingLikelihood", "fit_rating_likelihood", "posterior_ipg", "rated_visits"]
+__all__ = ["STORED_LIKELIHOOD", "RatingLikelihood", "fit_rating_likelihood", "posterior_ipg",
+           "rated_visits"]
 
 _MIN_DELTA = 1e-3
 
@@ -86,9 +89,11 @@ class RatingLikelihood:
         nll: mean negative log-likelihood per rating on the training rows (diagnostic).
     """
 
-    A: np.ndarray
-    theta: np.ndarray
-    delta: np.ndarray
+    __pydantic_config__: ClassVar[ConfigDict] = STORED_CONFIG
+
+    A: FloatMatrix
+    theta: FloatVector
+    delta: FloatVector
     nll: float | None = None
 
     def latent(self, d: np.ndarray) -> np.ndarray:
@@ -113,13 +118,17 @@ class RatingLikelihood:
         return float(self.log_probabilities(d, ratings).sum())
 
     def to_dict(self) -> dict[str, Any]:
-        return {"A": self.A.tolist(), "theta": self.theta.tolist(), "delta": self.delta.tolist(),
-                "nll": self.nll}
+        """The stored form: {"A", "theta", "delta", "nll"}."""
+        return STORED_LIKELIHOOD.dump(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RatingLikelihood:
-        return cls(np.asarray(d["A"], float), np.asarray(d["theta"], float),
-                   np.asarray(d["delta"], float), d.get("nll"))
+        """Read the stored form; unknown keys are refused."""
+        return STORED_LIKELIHOOD.load(d)
+
+
+STORED_LIKELIHOOD: StoredForm[RatingLikelihood] = StoredForm(RatingLikelihood,
+                                                             "ratings likelihood")
 
 
 def fit_rating_likelihood(settings: np.ndarray, ipg: np.ndarray, ratings: np.ndarray
