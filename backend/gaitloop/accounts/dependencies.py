@@ -36,8 +36,8 @@ from sqlalchemy.orm import Session
 
 from gaitloop.accounts import sign_in as auth_service
 from gaitloop.db.models import ROLES
+from gaitloop.errors import DomainError
 from gaitloop.web.deps import get_db, identity_session
-from gaitloop.web.errors import APIError
 
 __all__ = [
     "CSRF_COOKIE",
@@ -81,8 +81,8 @@ class Principal:
         return self.kind == "device"
 
 
-def _unauthenticated(message: str = "sign in first") -> APIError:
-    return APIError(401, "unauthenticated", message)
+def _unauthenticated(message: str = "sign in first") -> DomainError:
+    return DomainError("unauthenticated", message, status=401)
 
 
 def _bearer(request: Request, db: Session) -> Principal:
@@ -107,9 +107,8 @@ def _cookie(request: Request, db: Session) -> Principal:
     if request.method not in SAFE_METHODS:
         sent = request.headers.get(CSRF_HEADER, "")
         if not sent or not hmac.compare_digest(sent.encode(), auth.csrf_token.encode()):
-            raise APIError(
-                403, "csrf", f"missing or wrong {CSRF_HEADER} header", field=CSRF_HEADER
-            )
+            raise DomainError("csrf", f"missing or wrong {CSRF_HEADER} header", CSRF_HEADER,
+                              status=403)
     return Principal(user.id, user.username, user.role, "user", auth.id)
 
 
@@ -156,11 +155,10 @@ def require_roles(*roles: str, read: bool = False) -> Callable[..., Awaitable[Pr
         if read and principal.role == READ_ROLE and request.method in SAFE_METHODS:
             return principal
         admitted = sorted(allowed | ({READ_ROLE} if read else set()))
-        raise APIError(
-            403,
+        raise DomainError(
             "forbidden",
             f"role {principal.role!r} may not do this; needs one of: {', '.join(admitted)}",
-        )
+            status=403)
 
     dependency.__name__ = f"require_{'_'.join(sorted(allowed)) or 'nobody'}"
     return dependency

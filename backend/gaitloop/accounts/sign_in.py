@@ -15,6 +15,7 @@ import hashlib
 import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
+from typing import Protocol
 
 from sqlalchemy import bindparam, delete, func, select
 from sqlalchemy.orm import Session
@@ -22,7 +23,7 @@ from sqlalchemy.orm import Session
 from gaitloop.accounts.users import hash_password, verify_password
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import AuthSession, LoginAttempt, ServiceToken, User
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError
 from gaitloop.runtime.audit import Actor, record
 
 __all__ = [
@@ -33,6 +34,7 @@ __all__ = [
     "aware",
     "create_service_token",
     "device_token",
+    "display_name",
     "hash_token",
     "list_service_tokens",
     "login",
@@ -40,6 +42,7 @@ __all__ = [
     "revoke_service_token",
     "revoke_user_sessions",
     "session_user",
+    "sign_out",
 ]
 
 # argon2 hash of a random password: verified against when the username is unknown, so that a
@@ -47,7 +50,7 @@ __all__ = [
 _DUMMY_HASH = hash_password(secrets.token_urlsafe(16))
 
 
-class AuthError(ServiceError):
+class AuthError(DomainError):
     """A token operation that cannot be done (unknown, duplicate or revoked)."""
 
 
@@ -61,11 +64,13 @@ class LoginLimits:
     window_s: float = 300.0
 
 
-class RateLimited(Exception):
-    """Too many failed logins; retry after ``retry_after_s`` seconds."""
+class RateLimited(DomainError):
+    """Too many failed logins (429); retry after ``retry_after_s`` seconds (``Retry-After``)."""
 
     def __init__(self, retry_after_s: int, scope: str) -> None:
-        super().__init__(f"too many failed sign-ins for this {scope}")
+        super().__init__("rate_limited", f"too many failed sign-ins for this {scope}; try again "
+                         f"in {retry_after_s} s", status=429,
+                         headers={"Retry-After": str(retry_after_s)})
         self.retry_after_s = retry_after_s
         self.scope = scope
 
@@ -193,6 +198,37 @@ def logout(db: Session, auth: AuthSession, actor: Actor) -> None:
                before={"revoked_at": None}, after={"revoked_at": auth.revoked_at})
 
 
+class Caller(Actor, Protocol):
+    """A signed-in caller (the API's ``Principal``): a user's session or a device's token."""
+
+    @property
+    def token_id(self) -> int | None: ...
+
+    @property
+    def is_device(self) -> bool: ...
+
+
+def sign_out(db: Session, caller: Caller) -> None:
+    """Revoke the caller's own session: AuthError 400 for a device (it has none), 401 when the
+    session was deleted since the caller was looked up."""
+    if caller.is_device or caller.token_id is None:
+        raise AuthError("bad_request", "devices have no session to sign out of", status=400)
+    auth = db.get(AuthSession, caller.token_id)
+    if auth is None:  # deleted between the lookup and now: nothing left to revoke
+        raise AuthError("unauthenticated", "session expired or signed out; sign in again",
+                        status=401)
+    logout(db, auth, caller)
+
+
+def display_name(db: Session, caller: Caller) -> str:
+    """The caller's display name: the user's, or the device token's name."""
+    if caller.user_id is not None:
+        user = db.get(User, caller.user_id)
+        if user is not None:
+            return user.display_name
+    return caller.username
+
+
 def revoke_user_sessions(db: Session, user_id: int) -> int:
     """Revoke every open session of a user (deactivation, password reset); returns how many."""
     now = utcnow()
@@ -221,9 +257,10 @@ def create_service_token(
 ) -> tuple[ServiceToken, str]:
     """Create a device token; returns the row and the raw token (shown once, never stored)."""
     if scope != "ingest":
-        raise AuthError("scope must be 'ingest'", "scope")
+        raise AuthError("invalid", "scope must be 'ingest'", "scope")
     if db.scalar(select(ServiceToken.id).where(ServiceToken.name == name)) is not None:
-        raise AuthError(f"a service token named {name!r} exists already", "name", status=409)
+        raise AuthError("conflict", f"a service token named {name!r} exists already", "name",
+                        status=409)
     raw = "glt_" + secrets.token_urlsafe(32)
     row = ServiceToken(
         name=name, token_hash=hash_token(raw), scope=scope, created_by_id=actor.user_id
@@ -239,7 +276,7 @@ def revoke_service_token(db: Session, token_id: int, actor: Actor) -> ServiceTok
     """Revoke a device token (idempotent); raises AuthError(404) if unknown."""
     row = db.get(ServiceToken, token_id)
     if row is None:
-        raise AuthError(f"service token {token_id} not found", "token_id", status=404)
+        raise AuthError("not_found", f"service token {token_id} not found", "token_id", status=404)
     if row.revoked_at is None:
         row.revoked_at = utcnow()
         record(db, actor, "service_token.revoke", "service_token", row.id,

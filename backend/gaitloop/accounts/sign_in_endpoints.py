@@ -13,9 +13,8 @@ from sqlalchemy.orm import Session
 from gaitloop.accounts import sign_in as auth_service
 from gaitloop.accounts.dependencies import CSRF_COOKIE, SESSION_COOKIE, Principal, current_principal
 from gaitloop.accounts.sign_in_schemas import LoginIn, LoginOut, MeOut
-from gaitloop.db.models import AuthSession, User
 from gaitloop.web.deps import get_db
-from gaitloop.web.errors import APIError, error_body
+from gaitloop.web.errors import error_body
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, prefix="/auth", tags=["auth"])
@@ -55,25 +54,12 @@ def client_address(request: Request, trusted_proxies: Sequence[str]) -> str:
     return peer  # no header, or every hop is a proxy of ours
 
 
-def _me(principal: Principal, db: Session) -> MeOut:
-    display = principal.username
-    if principal.user_id is not None:
-        user = db.get(User, principal.user_id)
-        display = user.display_name if user else display
-    return MeOut(
-        id=principal.user_id,
-        username=principal.username,
-        display_name=display,
-        role=principal.role,
-        kind=principal.kind,
-    )
-
-
 @router.post(
     "/login",
     response_model=LoginOut,
     summary="Sign in: sets the session and CSRF cookies",
-    responses={401: {"description": "wrong username or password"}, 429: {"description": "rate limited"}},
+    responses={401: {"description": "wrong username or password"},
+               429: {"description": "rate limited (with Retry-After)"}},
 )
 def login(body: LoginIn, request: Request, db: Session = Depends(get_db, scope="function")) -> Response:
     """Check the password (argon2) and open a session of ``session_hours``.
@@ -84,17 +70,10 @@ def login(body: LoginIn, request: Request, db: Session = Depends(get_db, scope="
     settings = request.app.state.settings
     limits = getattr(request.app.state, "login_limits", auth_service.LoginLimits())
     client_ip = client_address(request, settings.trusted_proxies)
-    try:
-        result = auth_service.login(
-            db, body.username, body.password, client_ip=client_ip,
-            session_hours=settings.session_hours, limits=limits,
-        )
-    except auth_service.RateLimited as exc:
-        return JSONResponse(
-            error_body("rate_limited", f"{exc}; try again in {exc.retry_after_s} s"),
-            status_code=429,
-            headers={"Retry-After": str(exc.retry_after_s)},
-        )
+    result = auth_service.login(
+        db, body.username, body.password, client_ip=client_ip,
+        session_hours=settings.session_hours, limits=limits,
+    )
     if result is None:
         # Returned, not raised: the request's unit of work commits, so the failure is counted.
         return JSONResponse(
@@ -115,19 +94,16 @@ def login(body: LoginIn, request: Request, db: Session = Depends(get_db, scope="
     return response
 
 
-@router.post("/logout", status_code=204, summary="Sign out: revokes the session")
+@router.post("/logout", status_code=204, response_class=Response,
+             summary="Sign out: revokes the session",
+             responses={204: {"description": "signed out; both cookies are cleared"}})
 def logout(
     request: Request,
     principal: Principal = Depends(current_principal),
     db: Session = Depends(get_db, scope="function"),
 ) -> Response:
     """Revoke the current session in the database and clear both cookies."""
-    if principal.is_device or principal.token_id is None:
-        raise APIError(400, "bad_request", "devices have no session to sign out of")
-    auth = db.get(AuthSession, principal.token_id)
-    if auth is None:  # deleted between the lookup and now: nothing left to revoke
-        raise APIError(401, "unauthenticated", "session expired or signed out; sign in again")
-    auth_service.logout(db, auth, principal)
+    auth_service.sign_out(db, principal)
     response = Response(status_code=204)
     secure = request.app.state.settings.cookie_secure
     for name in (SESSION_COOKIE, CSRF_COOKIE):
@@ -137,5 +113,8 @@ def logout(
 
 
 @router.get("/me", response_model=MeOut, summary="The signed-in user (or device)")
-def me(principal: Principal = Depends(current_principal), db: Session = Depends(get_db, scope="function")) -> MeOut:
-    return _me(principal, db)
+def me(principal: Principal = Depends(current_principal),
+       db: Session = Depends(get_db, scope="function")) -> MeOut:
+    return MeOut(id=principal.user_id, username=principal.username,
+                 display_name=auth_service.display_name(db, principal), role=principal.role,
+                 kind=principal.kind)

@@ -10,7 +10,6 @@ from gaitloop.accounts.dependencies import Principal, require_roles
 from gaitloop.accounts.sign_in_schemas import TokenCreatedOut, TokenIn, TokenOut
 from gaitloop.db.models import ServiceToken
 from gaitloop.web.deps import get_db
-from gaitloop.web.lookup import service_error
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, prefix="/service-tokens", tags=["service tokens"])
@@ -33,10 +32,7 @@ def create_token(
 ) -> TokenCreatedOut:
     """Create a bearer token for a robot adapter (scope ``ingest``); the response is the only
     place the token ever appears."""
-    try:
-        row, raw = auth_service.create_service_token(db, body.name, principal, body.scope)
-    except auth_service.AuthError as exc:
-        raise service_error(exc) from None
+    row, raw = auth_service.create_service_token(db, body.name, principal, body.scope)
     return TokenCreatedOut(**_out(row).model_dump(), token=raw)
 
 
@@ -44,8 +40,5 @@ def create_token(
 def revoke_token(
     token_id: int, principal: Principal = Depends(admin), db: Session = Depends(get_db, scope="function")
 ) -> TokenOut:
-    try:
-        row = auth_service.revoke_service_token(db, token_id, principal)
-    except auth_service.AuthError as exc:
-        raise service_error(exc) from None
+    row = auth_service.revoke_service_token(db, token_id, principal)
     return _out(row)

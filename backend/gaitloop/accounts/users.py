@@ -11,6 +11,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop.db.models import ROLES, AuditEntry, User
+from gaitloop.errors import DomainError
 
 __all__ = [
     "MIN_PASSWORD_LENGTH",
@@ -46,27 +47,23 @@ def check_password(password: str, username: str) -> None:
     alphabet run (``1234567890``, ``qwertyuiop``); or a very common password word with only
     digits or symbols around it (``password12``, ``Welcome2024!``)."""
     if len(password) < MIN_PASSWORD_LENGTH:
-        raise AccountError(
-            f"password must have at least {MIN_PASSWORD_LENGTH} characters", "password"
-        )
+        raise AccountError("invalid",
+                           f"password must have at least {MIN_PASSWORD_LENGTH} characters",
+                           "password")
     low, name = password.lower(), username.strip().lower()
     if name and (low == name or (len(name) >= _USERNAME_IN_PASSWORD and name in low)):
-        raise AccountError("password must not contain the username", "password")
+        raise AccountError("invalid", "password must not contain the username", "password")
     core = _AROUND.match(low).group(1)  # type: ignore[union-attr]  # the pattern always matches
     if (len(set(low)) <= 2 or core in _COMMON_WORDS
             or any(low in run or low[::-1] in run for run in _RUNS)):
-        raise AccountError("password is too common or too simple: choose a longer phrase of "
+        raise AccountError("invalid",
+                           "password is too common or too simple: choose a longer phrase of "
                            "unrelated words", "password")
 
 
-class AccountError(ValueError):
-    """A refused account change; ``status`` is the HTTP status the API answers with (409 for a
-    conflict with the current state, 422 for an invalid value)."""
-
-    def __init__(self, message: str, field: str | None = None, status: int = 422) -> None:
-        super().__init__(message)
-        self.field = field
-        self.status = status
+class AccountError(DomainError):
+    """A refused account change: ``conflict`` (409) with the current state, or an ``invalid``
+    value (422)."""
 
 
 @dataclass(frozen=True)
@@ -108,14 +105,14 @@ def create_user(
     username = username.strip().lower()
     if not _USERNAME.match(username):
         raise AccountError(
+            "invalid",
             "username must be 2–64 characters: lower-case letters, digits, '.', '_' or '-'",
-            "username",
-        )
+            "username")
     if role not in ROLES:
-        raise AccountError(f"role must be one of {', '.join(ROLES)}", "role")
+        raise AccountError("invalid", f"role must be one of {', '.join(ROLES)}", "role")
     check_password(password, username)
     if session.scalar(select(User.id).where(User.username == username)) is not None:
-        raise AccountError(f"user {username!r} exists already", "username", status=409)
+        raise AccountError("conflict", f"user {username!r} exists already", "username", status=409)
     user = User(
         username=username,
         role=role,

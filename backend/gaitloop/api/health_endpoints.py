@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from gaitloop import __version__
+from gaitloop.api.schemas import HealthOut
 from gaitloop.db.engine import sqlite_path
 from gaitloop.web.routing import TransactionRoute
 
@@ -39,7 +40,11 @@ def _low_disk(request: Request) -> str | None:
     return None
 
 
-@router.get("/health", summary="Service and database status")
+@router.get("/health", response_model=HealthOut, response_model_exclude_unset=True,
+            summary="Service and database status",
+            responses={503: {"model": HealthOut,
+                             "description": "degraded: the database is unreachable or the disk "
+                                            "is (nearly) full"}})
 def health(request: Request) -> JSONResponse:
     """``{"status": "ok", "database": "ok", "disk": "ok", "version"}``; 503 with the reason if
     the database fails or the disk where the app writes is (nearly) full."""

@@ -12,6 +12,7 @@ from typing import Any
 
 from fastapi import APIRouter, Response
 
+from gaitloop.api.schemas import MetaOut
 from gaitloop.core.phases import PHASE_LABELS, PHASE_WINDOWS, PHASES, RATING_MEANINGS
 from gaitloop.core.protocol import (
     DEFAULT_STRATEGY,
@@ -73,7 +74,8 @@ def meta() -> dict[str, Any]:
     }
 
 
-@router.get("/meta", summary="Settings, phases, ratings, scenarios, strategies, stops, event kinds")
+@router.get("/meta", response_model=MetaOut,
+            summary="Settings, phases, ratings, scenarios, strategies, stops, event kinds")
 def get_meta(response: Response) -> dict[str, Any]:
     """Settings in their fixed order (paper Table I) with unit, device step and range; the four
     rated phases with their gait-index windows (Fig. 5); the rating scale (§IV-B); the Table VI

@@ -10,32 +10,29 @@ from fastapi.responses import HTMLResponse, Response
 from sqlalchemy.orm import Session
 
 from gaitloop.accounts.dependencies import Principal, require_roles
-from gaitloop.exports import study_export as exports
+from gaitloop.exports import downloads
 from gaitloop.exports import study_tables as study_service
 from gaitloop.exports.export_endpoints import router as exports_router
 from gaitloop.exports.report import render_report
-from gaitloop.exports.schemas import EvaluateIn, ReplayIn
-from gaitloop.learning.evaluation_job import EvaluationError, resolve_model
+from gaitloop.exports.schemas import (
+    AgreementOut,
+    EvaluateIn,
+    InterraterOut,
+    ReplayIn,
+    ReplayOut,
+    Table7Out,
+)
+from gaitloop.learning.evaluation_job import request_evaluation
 from gaitloop.learning.schemas import JobOut
-from gaitloop.runtime import audit, jobs
+from gaitloop.runtime import jobs
 from gaitloop.study.import_endpoints import router as imports_router
-from gaitloop.trials.replay import ReplayError
 from gaitloop.trials.replay import replay as replay_trials
-from gaitloop.web.deps import get_db, write_session
-from gaitloop.web.errors import APIError
+from gaitloop.web.deps import get_db
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, prefix="/study", tags=["study"])
 _research = require_roles("researcher", "admin")
 _read = require_roles("researcher", "admin", read=True)
-
-
-def make_filter(date_from: str | None, date_to: str | None, kind: str | None,
-                subject: list[str] | None) -> study_service.StudyFilter:
-    try:
-        return study_service.parse_filter(date_from, date_to, kind, subject)
-    except study_service.FilterError as exc:
-        raise APIError(422, "invalid", exc.message, exc.field) from None
 
 
 def study_filter(
@@ -44,10 +41,11 @@ def study_filter(
     kind: str | None = Query(None, description="data_collection | closed_loop"),
     subject: list[str] | None = Query(None, description="subject code (repeatable)"),
 ) -> study_service.StudyFilter:
-    return make_filter(date_from, date_to, kind, subject)
+    return study_service.parse_filter(date_from, date_to, kind, subject)
 
 
-@router.get("/table7", summary="Table VII per subject and overall, all trials and per strategy")
+@router.get("/table7", response_model=Table7Out,
+            summary="Table VII per subject and overall, all trials and per strategy")
 def table7(flt: study_service.StudyFilter = Depends(study_filter),
            include_running: bool = Query(False),
            db: Session = Depends(get_db, scope="function"),
@@ -55,7 +53,8 @@ def table7(flt: study_service.StudyFilter = Depends(study_filter),
     return study_service.study_table7(db, flt, include_running)
 
 
-@router.get("/agreement", summary="✓/✗/? answers per therapist and per setting, per strategy")
+@router.get("/agreement", response_model=AgreementOut,
+            summary="✓/✗/? answers per therapist and per setting, per strategy")
 def agreement(flt: study_service.StudyFilter = Depends(study_filter),
               include_running: bool = Query(False),
               db: Session = Depends(get_db, scope="function"),
@@ -63,7 +62,8 @@ def agreement(flt: study_service.StudyFilter = Depends(study_filter),
     return study_service.response_agreement(db, flt, include_running)
 
 
-@router.get("/interrater", summary="Inter-rater agreement per phase (exact, weighted κ, α)")
+@router.get("/interrater", response_model=InterraterOut,
+            summary="Inter-rater agreement per phase (exact, weighted κ, α)")
 def interrater(flt: study_service.StudyFilter = Depends(study_filter),
                n_boot: int = Query(1000, ge=0, le=10000),
                seed: int = Query(0, ge=0),
@@ -77,30 +77,18 @@ def interrater(flt: study_service.StudyFilter = Depends(study_filter),
              summary="Tables III–V by cross-validation on a model's training data (→ job)")
 def evaluate(body: EvaluateIn, request: Request, db: Session = Depends(get_db, scope="function"),
              who: Principal = Depends(_research)) -> JobOut:
-
-    if not set(body.levels) <= {2, 3} or not body.levels:
-        raise APIError(422, "invalid", "levels must be 3 and/or 2", "levels")
-    try:
-        row = resolve_model(db, body.model_id)
-    except EvaluationError as exc:
-        raise APIError(404 if body.model_id else 409, "not_found" if body.model_id
-                       else "no_active_model", str(exc), "model_id") from None
-    params = {**body.model_dump(), "model_id": row.id}
-    job = jobs.create_job(db, request.app.state.job_runner, "evaluate", params, who.user_id)
-    audit.record(db, who, "study.evaluate_requested", "job", job.id, None, params)
+    job = request_evaluation(db, request.app.state.job_runner, who, body.model_dump())
     return JobOut(**jobs.job_state(job))
 
 
-@router.post("/replay", summary="What another model version would have recommended at each "
-                                "logged step, and how that agrees with the log and the answers")
+@router.post("/replay", response_model=ReplayOut,
+             summary="What another model version would have recommended at each logged step, "
+                     "and how that agrees with the log and the answers")
 def replay(body: ReplayIn, db: Session = Depends(get_db, scope="function"),
            _: Principal = Depends(_read)) -> dict[str, Any]:
-    flt = make_filter(body.date_from, body.date_to, body.kind, body.subject)
-    try:
-        return replay_trials(db, body.model_id, body.strategy, flt, body.trial_ids,
-                            body.include_steps)
-    except ReplayError as exc:
-        raise APIError(exc.status, exc.code, exc.message, "model_id") from None
+    flt = study_service.parse_filter(body.date_from, body.date_to, body.kind, body.subject)
+    return replay_trials(db, body.model_id, body.strategy, flt, body.trial_ids,
+                         body.include_steps)
 
 
 #: most samples (time points, all signal files together) ``GET /study/export?signals=true``
@@ -109,8 +97,13 @@ def replay(body: ReplayIn, db: Session = Depends(get_db, scope="function"),
 GET_SIGNALS_LIMIT = 300_000
 
 
-@router.get("/export", summary="Export: Frictionless Data Package (zip) or JSON",
-            response_class=Response)
+@router.get("/export", response_class=Response,
+            summary="Export: Frictionless Data Package (zip) or JSON",
+            responses={200: {"description": "the data package (zip) or the JSON document, as an "
+                                            "attachment",
+                             "content": {"application/zip": {}, "application/json": {}}},
+                       413: {"description": "too many signal samples for one request: use "
+                                            "POST /study/exports"}})
 def export(request: Request, flt: study_service.StudyFilter = Depends(study_filter),
            format: str = Query("zip", pattern="^(zip|json)$"),
            signals: bool = Query(False, description="include per-condition signal files (zip; at "
@@ -121,36 +114,20 @@ def export(request: Request, flt: study_service.StudyFilter = Depends(study_filt
     """Built in the request's read transaction; the audit entry is committed in a short write
     transaction of its own once the export is built, before it is sent (no export leaves
     without its entry, and a failed export records none)."""
-
-    tables = exports.collect(db, flt)
-    if format == "json":
-        data = exports.to_json(tables)
-        media, name = "application/json", "gaitloop-study.json"
-    else:
-        todo = exports.signal_recordings(db, tables) if signals else []
-        if (n := sum(size for _, _, size in todo)) > GET_SIGNALS_LIMIT:
-            raise APIError(413, "too_large",
-                           f"{len(todo)} signal files of {n} samples are more than "
-                           f"{GET_SIGNALS_LIMIT} samples for a download in one request: start an "
-                           "export job with POST /api/v1/study/exports (the study view's "
-                           "'with signal files' button does)", "signals")
-        data = exports.to_zip_bytes(db, tables, signals=signals)
-        media, name = "application/zip", "gaitloop-study.zip"
-    with write_session(request) as w:
-        audit.record(w, who, "study.export", "study", None, None,
-                     {"format": format, "signals": signals, **flt.to_dict()})
-    return Response(data, media_type=media,
-                    headers={"Content-Disposition": f'attachment; filename="{name}"'})
+    out = downloads.export_now(db, request.app.state.session_factory, who, flt, format, signals,
+                               GET_SIGNALS_LIMIT)
+    return Response(out.content, media_type=out.media_type, headers=out.headers)
 
 
 @router.get("/report", response_class=HTMLResponse,
-            summary="Printable HTML report: tables and one Fig. 6-style timeline per trial")
+            summary="Printable HTML report: tables and one Fig. 6-style timeline per trial",
+            responses={200: {"description": "the report page (an attachment with download=true)",
+                             "content": {"text/html": {}}}})
 def report(flt: study_service.StudyFilter = Depends(study_filter),
            n_boot: int = Query(200, ge=0, le=5000),
            download: bool = Query(False),
            db: Session = Depends(get_db, scope="function"),
            _: Principal = Depends(_read)) -> HTMLResponse:
-
     html = render_report(db, flt, n_boot=n_boot)
     headers = {"Content-Disposition": 'attachment; filename="gaitloop-report.html"'} \
         if download else {}

@@ -45,6 +45,7 @@ from gaitloop.db.models import (
     TrialStep,
     User,
 )
+from gaitloop.errors import DomainError
 
 __all__ = [
     "FilterError",
@@ -92,10 +93,8 @@ class StudyFilter:
         }
 
 
-class FilterError(ValueError):
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(message)
-        self.field, self.message = field, message
+class FilterError(DomainError):
+    """A study filter that cannot be read (a date, the kind), naming the field."""
 
 
 KINDS = ("data_collection", "closed_loop")
@@ -117,11 +116,12 @@ def parse_filter(date_from: str | None = None, date_to: str | None = None,
         try:
             d = datetime.fromisoformat(value)
         except ValueError:
-            raise FilterError(field, f"{field} must be an ISO date or date-time") from None
+            raise FilterError("invalid", f"{field} must be an ISO date or date-time",
+                              field) from None
         return d if d.tzinfo else d.replace(tzinfo=UTC)
 
     if kind is not None and kind not in KINDS:
-        raise FilterError("kind", "kind must be data_collection or closed_loop")
+        raise FilterError("invalid", "kind must be data_collection or closed_loop", "kind")
     to = when(date_to, "date_to")
     if to is not None and date_to and len(date_to) == 10:
         to = to + timedelta(days=1) - timedelta(microseconds=1)

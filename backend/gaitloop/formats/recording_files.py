@@ -39,7 +39,7 @@ from gaitloop.core.signals import (
     RecordingError,
     channel_name,
 )
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError, code_of_status
 
 __all__ = [
     "ALIASES",
@@ -111,8 +111,13 @@ ALIASES: dict[str, tuple[str, str]] = _alias_table()
 → (channel, unit implied by the name or ``''``). Canonical names match themselves."""
 
 
-class UploadError(ServiceError):
-    """An unusable upload. ``field`` is the column/channel (or parameter) at fault."""
+class UploadError(DomainError):
+    """An unusable upload (code ``invalid_recording``, 422), or one the condition refuses (409).
+    ``field`` is the column/channel (or parameter) at fault."""
+
+    def __init__(self, message: str, field: str | None = None, status: int = 422) -> None:
+        super().__init__("invalid_recording" if status == 422 else code_of_status(status),
+                         message, field, status)
 
 
 def _no_location(index: int | None, channel: str | None) -> str:
@@ -504,7 +509,7 @@ def parse_json(
     return ParsedUpload(rec, "json", None, locate, converted)
 
 
-def with_file_name(exc: ServiceError, filename: str | None) -> UploadError:
+def with_file_name(exc: DomainError, filename: str | None) -> UploadError:
     """``exc`` as an UploadError whose message starts with ``filename`` (when given)."""
     if not filename and isinstance(exc, UploadError):
         return exc

@@ -14,14 +14,15 @@ from gaitloop.core.dataset import Dataset
 from gaitloop.core.phases import PHASE_CODES
 from gaitloop.core.settings import SETTING_KEYS, as_array
 from gaitloop.db.models import Condition, Rating, Recording, StudySession, Subject, User
+from gaitloop.errors import DomainError
 from gaitloop.formats.feature_json import mean_matrix
 
 __all__ = ["TrainingDataError", "load_training_data"]
 
 
-
-class TrainingDataError(ValueError):
-    pass
+class TrainingDataError(DomainError):
+    """The training data cannot make a model (no usable samples, unknown sessions, a subject
+    without physiological settings)."""
 
 
 def load_training_data(
@@ -46,11 +47,11 @@ def load_training_data(
             StudySession.id.in_(session_ids))))
         missing = sorted(set(session_ids) - found)
         if missing:
-            raise TrainingDataError(f"unknown session id(s): {missing}")
+            raise TrainingDataError("invalid", f"unknown session id(s): {missing}")
         q = q.where(StudySession.id.in_(session_ids))
     rows = session.execute(q).all()
     if not rows:
-        raise TrainingDataError("no rated data-collection recordings to train on")
+        raise TrainingDataError("invalid", "no rated data-collection recordings to train on")
     cond_ids = [c.id for c, *_ in rows]
     ratings: dict[tuple[int, int], dict[str, int]] = defaultdict(dict)
     for cid, rater, phase, value in session.execute(
@@ -72,7 +73,7 @@ def load_training_data(
                 continue
             if ipg is None:
                 raise TrainingDataError(
-                    f"subject {subject.code} has no physiological (IPG) settings; set them first")
+                    "invalid", f"subject {subject.code} has no physiological (IPG) settings; set them first")
             physiological[subject.code] = as_array({k: ipg[k] for k in SETTING_KEYS})
             body[subject.code] = np.array([subject.height_cm / 100.0, subject.weight_kg])
             feats.append(x)
@@ -83,7 +84,7 @@ def load_training_data(
             rater_names.append(raters.get(rid, str(rid)))
             sessions_used.add(visit.id)
     if not feats:
-        raise TrainingDataError("no condition has all four phases rated by one rater")
+        raise TrainingDataError("invalid", "no condition has all four phases rated by one rater")
     dataset = Dataset(
         features=np.array(feats), settings=np.array(setts), ratings=np.array(rates, dtype=int),
         subject=np.array(subj), condition=np.array(cond), rater=np.array(rater_names),

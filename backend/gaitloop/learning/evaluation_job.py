@@ -21,28 +21,52 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.core.crossval import cross_validate
 from gaitloop.core.model import Hyperparameters
 from gaitloop.db.models import Job, ModelVersion
+from gaitloop.errors import DomainError
 from gaitloop.exports.study_tables import clean_json
 from gaitloop.learning.datasets import load_training_data
+from gaitloop.runtime import audit, jobs
+from gaitloop.runtime.audit import Actor
 
-__all__ = ["EvaluationError", "resolve_model", "run_evaluation", "run_evaluation_job"]
+__all__ = ["EvaluationError", "request_evaluation", "resolve_model", "run_evaluation",
+           "run_evaluation_job"]
 
 
-class EvaluationError(ValueError):
-    pass
+class EvaluationError(DomainError):
+    """The model version to evaluate is missing (``not_found`` / ``no_active_model``) or not
+    ready."""
 
 
 def resolve_model(session: Session, model_id: int | None) -> ModelVersion:
     if model_id is None:
         row = session.scalar(select(ModelVersion).where(ModelVersion.active.is_(True)))
         if row is None:
-            raise EvaluationError("no active model: name a model_id")
+            raise EvaluationError("no_active_model", "no active model: name a model_id",
+                                  "model_id", status=409)
     else:
         row = session.get(ModelVersion, model_id)
         if row is None:
-            raise EvaluationError(f"model {model_id} not found")
+            raise EvaluationError("not_found", f"model {model_id} not found", "model_id",
+                                  status=404)
     if row.status != "ready":
-        raise EvaluationError(f"model version {row.version} is {row.status}, not ready")
+        code, status = ("not_found", 404) if model_id else ("no_active_model", 409)
+        raise EvaluationError(code, f"model version {row.version} is {row.status}, not ready",
+                              "model_id", status=status)
     return row
+
+
+def request_evaluation(db: Session, runner: jobs.JobRunner, actor: Actor,
+                       params: dict[str, Any]) -> Job:
+    """Queue an ``evaluate`` job (audited) for ``params`` (those of ``POST /study/evaluate``)
+    on the model version ``params["model_id"]`` — the active one if None; it runs once the
+    caller commits."""
+    levels = params.get("levels") or []
+    if not set(levels) <= {2, 3} or not levels:
+        raise EvaluationError("invalid", "levels must be 3 and/or 2", "levels")
+    row = resolve_model(db, params.get("model_id"))
+    params = {**params, "model_id": row.id}
+    job = jobs.create_job(db, runner, "evaluate", params, actor.user_id)
+    audit.record(db, actor, "study.evaluate_requested", "job", job.id, None, params)
+    return job
 
 
 def run_evaluation(factory: sessionmaker[Session], params: dict[str, Any], progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]

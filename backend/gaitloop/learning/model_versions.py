@@ -9,15 +9,16 @@ from sqlalchemy.orm import Session
 
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import ModelVersion
+from gaitloop.errors import DomainError
 from gaitloop.runtime import audit, events
 
-__all__ = ["ModelError", "activate", "list_models", "model_summary", "next_version"]
+__all__ = [
+    "ModelError", "activate", "get_model", "list_models", "model_summary", "next_version",
+]
 
 
-class ModelError(Exception):
-    def __init__(self, status: int, code: str, message: str) -> None:
-        super().__init__(message)
-        self.status, self.code, self.message = status, code, message
+class ModelError(DomainError):
+    """A model version that cannot be activated (unknown, not ready)."""
 
 
 def model_summary(m: ModelVersion, *, detail: bool = False) -> dict[str, Any]:
@@ -39,6 +40,14 @@ def model_summary(m: ModelVersion, *, detail: bool = False) -> dict[str, Any]:
     return out
 
 
+def get_model(session: Session, model_id: int) -> ModelVersion:
+    """The model version ``model_id``, or ModelError 404."""
+    model = session.get(ModelVersion, model_id)
+    if model is None:
+        raise ModelError("not_found", f"model {model_id} not found", status=404)
+    return model
+
+
 def list_models(session: Session) -> list[ModelVersion]:
     return list(session.scalars(select(ModelVersion).order_by(ModelVersion.version.desc())))
 
@@ -48,11 +57,9 @@ def next_version(session: Session) -> int:
 
 
 def activate(session: Session, actor: Any, model_id: int) -> ModelVersion:
-    model = session.get(ModelVersion, model_id)
-    if model is None:
-        raise ModelError(404, "not_found", f"model {model_id} not found")
+    model = get_model(session, model_id)
     if model.status != "ready":
-        raise ModelError(409, "not_ready", f"model v{model.version} is {model.status}")
+        raise ModelError("not_ready", f"model v{model.version} is {model.status}", status=409)
     previous = session.scalar(select(ModelVersion).where(ModelVersion.active.is_(True)))
     if previous is not None and previous.id == model.id:
         return model

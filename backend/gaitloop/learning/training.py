@@ -11,14 +11,33 @@ from gaitloop.core.forward import train_forward
 from gaitloop.core.model import Hyperparameters, train_model
 from gaitloop.core.protocol import DEFAULT_STRATEGY
 from gaitloop.db.models import Job, ModelVersion
+from gaitloop.errors import DomainError
 from gaitloop.learning.datasets import load_training_data
 from gaitloop.learning.model_versions import activate as activate_model
 from gaitloop.learning.model_versions import next_version
-from gaitloop.runtime import audit, events
+from gaitloop.runtime import audit, events, jobs
+from gaitloop.runtime.audit import Actor
 
-__all__ = ["HYPERPARAMETER_KEYS", "run_training_job", "train_and_store"]
+__all__ = ["HYPERPARAMETER_KEYS", "get_job", "request_training", "run_training_job",
+           "train_and_store"]
 
 HYPERPARAMETER_KEYS = ("levels", "l1_quadratic", "l1_linear", "l1_steady", "alpha", "beta", "eps")
+
+
+def request_training(db: Session, runner: jobs.JobRunner, actor: Actor,
+                     params: dict[str, Any]) -> Job:
+    """Queue a ``train_model`` job with ``params`` (audited); it runs once the caller commits."""
+    job = jobs.create_job(db, runner, "train_model", params, actor.user_id)
+    audit.record(db, actor, "model.train_requested", "job", job.id, None, params)
+    return job
+
+
+def get_job(db: Session, job_id: int) -> Job:
+    """The job ``job_id`` (of any kind), or DomainError 404."""
+    job = db.get(Job, job_id)
+    if job is None:
+        raise DomainError("not_found", f"job {job_id} not found", status=404)
+    return job
 
 
 def hyperparameters_from(params: dict[str, Any]) -> Hyperparameters:

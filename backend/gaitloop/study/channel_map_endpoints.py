@@ -11,7 +11,6 @@ from gaitloop.db.models import ChannelMap
 from gaitloop.study import channel_maps as service
 from gaitloop.study.recording_schemas import ChannelMapIn, ChannelMapOut
 from gaitloop.web.deps import get_db
-from gaitloop.web.lookup import service_error
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, prefix="/channel-maps", tags=["recordings"])
@@ -41,11 +40,8 @@ def create_map(
 ) -> ChannelMapOut:
     """Targets are gaitloop channels (or ``""`` to ignore a column); an unknown or repeated
     target is a 422 naming the column."""
-    try:
-        row = service.create_channel_map(db, principal, body.name, body.scope, body.mapping,
-                                         body.device_id)
-    except service.ChannelMapError as exc:
-        raise service_error(exc) from None
+    row = service.create_channel_map(db, principal, body.name, body.scope, body.mapping,
+                                     body.device_id)
     return _out(row)
 
 
@@ -55,8 +51,5 @@ def delete_map(
     principal: Principal = Depends(editor),
     db: Session = Depends(get_db, scope="function"),
 ) -> ChannelMapOut:
-    try:
-        row = service.delete_channel_map(db, principal, map_id)
-    except service.ChannelMapError as exc:
-        raise service_error(exc) from None
+    row = service.delete_channel_map(db, principal, map_id)
     return _out(row)

@@ -16,7 +16,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from gaitloop.db.models import ChannelMap, ServiceToken
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError
 from gaitloop.formats.recording_files import UploadError, check_channel_map
 from gaitloop.runtime.audit import Actor, record
 
@@ -36,7 +36,7 @@ SCOPES = ("device", "site")
 MAX_COLUMNS = 200
 
 
-class ChannelMapError(ServiceError):
+class ChannelMapError(DomainError):
     """A channel map that cannot be saved, deleted or used."""
 
 
@@ -44,7 +44,7 @@ class ChannelMapNotFound(ChannelMapError):
     """No saved channel map of that name or id (404)."""
 
     def __init__(self, message: str, field: str | None = "channel_map_name") -> None:
-        super().__init__(message, field, status=404)
+        super().__init__("not_found", message, field, status=404)
 
 
 def _snapshot(row: ChannelMap) -> dict[str, Any]:
@@ -113,21 +113,23 @@ def create_channel_map(
     """
     name = name.strip()
     if not 1 <= len(name) <= 64:
-        raise ChannelMapError("name: 1–64 characters", "name")
+        raise ChannelMapError("invalid", "name: 1–64 characters", "name")
     if scope not in SCOPES:
-        raise ChannelMapError(f"scope: {scope!r}; use device or site", "scope")
+        raise ChannelMapError("invalid", f"scope: {scope!r}; use device or site", "scope")
     if scope == "site" and device_id is not None:
-        raise ChannelMapError("device_id: a site map belongs to no device", "device_id")
+        raise ChannelMapError("invalid", "device_id: a site map belongs to no device", "device_id")
     if scope == "device" and (device_id is None or db.get(ServiceToken, device_id) is None):
-        raise ChannelMapError(f"device_id: {device_id!r} is not a device token", "device_id")
+        raise ChannelMapError("invalid", f"device_id: {device_id!r} is not a device token",
+                              "device_id")
     if not mapping or len(mapping) > MAX_COLUMNS:
-        raise ChannelMapError(f"mapping: 1–{MAX_COLUMNS} columns", "mapping")
+        raise ChannelMapError("invalid", f"mapping: 1–{MAX_COLUMNS} columns", "mapping")
     try:
         check_channel_map(mapping)
     except UploadError as exc:
-        raise ChannelMapError(str(exc), exc.field) from None
+        raise ChannelMapError("invalid", str(exc), exc.field) from None
     if db.scalar(select(ChannelMap.id).where(ChannelMap.name == name)) is not None:
-        raise ChannelMapError(f"name: a channel map named {name!r} exists", "name", status=409)
+        raise ChannelMapError("conflict", f"name: a channel map named {name!r} exists", "name",
+                              status=409)
     row = ChannelMap(name=name, scope=scope, device_id=device_id,
                      mapping={k.strip(): v.strip().lower() for k, v in mapping.items()},
                      created_by_id=actor.user_id)
@@ -136,7 +138,7 @@ def create_channel_map(
         with db.begin_nested():
             db.flush()
     except IntegrityError:  # a concurrent save of the same name
-        raise ChannelMapError(f"name: a channel map named {name!r} exists", "name",
+        raise ChannelMapError("conflict", f"name: a channel map named {name!r} exists", "name",
                               status=409) from None
     record(db, actor, "channel_map.create", "channel_map", row.id, after=_snapshot(row))
     return row

@@ -10,16 +10,13 @@ import re
 from typing import Any
 
 from fastapi import APIRouter, Depends, Query, Request
-from pydantic import BaseModel
 from sqlalchemy.orm import Session
 
 from gaitloop.accounts.dependencies import Principal, require_roles
-from gaitloop.db.models import Job, StudyImport
-from gaitloop.learning.schemas import JobOut
-from gaitloop.runtime import audit
+from gaitloop.errors import DomainError
 from gaitloop.study import import_job as service
+from gaitloop.study.import_schemas import StudyImportOut
 from gaitloop.web.deps import get_db
-from gaitloop.web.errors import APIError
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, tags=["study"])
@@ -30,31 +27,13 @@ _read = require_roles("researcher", "admin", read=True)
 MAX_IMPORT_BYTES = 512 * 1024 * 1024
 
 
-class ProblemOut(BaseModel):
-    row: int | None
-    column: str | None
-    message: str
-
-
-class StudyImportOut(BaseModel):
-    id: int
-    filename: str
-    status: str
-    summary: dict[str, Any] | None
-    problems: list[ProblemOut] | None
-    created_by_id: int | None
-    created_at: str | None
-    finished_at: str | None
-    job: JobOut | None
-
-
 def _raters(text: str | None) -> dict[str, str]:
     out: dict[str, str] = {}
     for item in filter(None, (p.strip() for p in (text or "").split(","))):
         name, sep, username = item.partition("=")
         if not sep or not name.strip() or not username.strip():
-            raise APIError(422, "invalid", f"raters: {item!r}; write NAME=USERNAME, comma "
-                                           "separated", "raters")
+            raise DomainError("invalid", f"raters: {item!r}; write NAME=USERNAME, comma "
+                                         "separated", "raters")
         out[name.strip()] = username.strip()
     return out
 
@@ -62,14 +41,14 @@ def _raters(text: str | None) -> dict[str, str]:
 async def _zip_body(request: Request) -> bytes:
     declared = request.headers.get("content-length")
     if declared and declared.isdigit() and int(declared) > MAX_IMPORT_BYTES:
-        raise APIError(413, "too_large", f"the upload exceeds {MAX_IMPORT_BYTES // 2**20} MiB",
-                       "body")
+        raise DomainError("too_large", f"the upload exceeds {MAX_IMPORT_BYTES // 2**20} MiB",
+                          "body", status=413)
     chunks, size = [], 0
     async for chunk in request.stream():
         size += len(chunk)
         if size > MAX_IMPORT_BYTES:
-            raise APIError(413, "too_large", f"the upload exceeds {MAX_IMPORT_BYTES // 2**20} "
-                                             "MiB", "body")
+            raise DomainError("too_large", f"the upload exceeds {MAX_IMPORT_BYTES // 2**20} "
+                                           "MiB", "body", status=413)
         chunks.append(chunk)
     return b"".join(chunks)
 
@@ -92,16 +71,12 @@ def request_import(
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype not in ("application/zip", "application/x-zip-compressed",
                      "application/octet-stream"):
-        raise APIError(415, "unsupported_media_type", "send the zip as the body with "
-                       "Content-Type application/zip", "content-type")
+        raise DomainError("unsupported_media_type", "send the zip as the body with "
+                                                    "Content-Type application/zip", "content-type",
+                          status=415)
     mapping = _raters(raters)
-    if not body:
-        raise APIError(422, "invalid", "the upload is empty", "body")
     name = (filename or "").strip() or _disposition_name(request) or "the uploaded zip"
-    row, job = service.create_import(db, request.app.state.job_runner, who.user_id, name, body,
-                                     mapping)
-    audit.record(db, who, "study.import_requested", "study_import", row.id, None,
-                 {"filename": name, "bytes": len(body), "raters": mapping, "job_id": job.id})
+    row, job = service.create_import(db, request.app.state.job_runner, who, name, body, mapping)
     return StudyImportOut(**service.import_state(row, job))
 
 
@@ -121,9 +96,5 @@ def list_imports(limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, 
 @router.get("/imports/{import_id}", response_model=StudyImportOut,
             summary="One study import: status, progress, summary or problems")
 def get_import(import_id: int, db: Session = Depends(get_db, scope="function"),
-               _: Principal = Depends(_read)) -> StudyImportOut:
-    row = db.get(StudyImport, import_id)
-    if row is None:
-        raise APIError(404, "not_found", f"no study import {import_id}", "import_id")
-    job = db.get(Job, row.job_id) if row.job_id else None
-    return StudyImportOut(**service.import_state(row, job))
+               _: Principal = Depends(_read)) -> dict[str, Any]:
+    return service.get_import(db, import_id)

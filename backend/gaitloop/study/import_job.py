@@ -17,27 +17,43 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.db.base import utcnow
 from gaitloop.db.engine import read_only
 from gaitloop.db.models import Job, StudyImport, User
-from gaitloop.runtime import jobs
-from gaitloop.runtime.audit import NamedActor
+from gaitloop.errors import DomainError
+from gaitloop.runtime import audit, jobs
+from gaitloop.runtime.audit import Actor, NamedActor
 from gaitloop.study.import_sources import source_from_zip
 from gaitloop.study.manifest_import import StudyImportError, check_import, write_import
 
-__all__ = ["KIND", "create_import", "import_state", "list_imports", "on_import_failed",
-           "run_import_job"]
+__all__ = ["KIND", "create_import", "get_import", "import_state", "list_imports",
+           "on_import_failed", "run_import_job"]
 
 KIND = "study_import"
 
 
-def create_import(db: Session, runner: jobs.JobRunner, user_id: int | None, filename: str,
+def create_import(db: Session, runner: jobs.JobRunner, actor: Actor, filename: str,
                   upload: bytes, raters: dict[str, str]) -> tuple[StudyImport, Job]:
-    """Store ``upload`` and queue its import (run once the caller commits)."""
+    """Store ``upload`` and queue its import (run once the caller commits); audited. An empty
+    upload is a 422."""
+    if not upload:
+        raise DomainError("invalid", "the upload is empty", "body")
+    user_id = actor.user_id
     row = StudyImport(filename=filename[:255], status="queued", upload=upload,
                       created_by_id=user_id)
     db.add(row)
     db.flush()
     job = jobs.create_job(db, runner, KIND, {"import_id": row.id, "raters": raters}, user_id)
     row.job_id = job.id
+    audit.record(db, actor, "study.import_requested", "study_import", row.id, None,
+                 {"filename": filename, "bytes": len(upload), "raters": raters,
+                  "job_id": job.id})
     return row, job
+
+
+def get_import(db: Session, import_id: int) -> dict[str, Any]:
+    """One import as :func:`import_state` shows it, or 404."""
+    row = db.get(StudyImport, import_id)
+    if row is None:
+        raise DomainError("not_found", f"no study import {import_id}", "import_id", status=404)
+    return import_state(row, db.get(Job, row.job_id) if row.job_id else None)
 
 
 def run_import_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]

@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass, field
 
 from gaitloop.core.settings import FIXED_SETTINGS, SETTING_KEYS
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError
 
 __all__ = ["PHASE_CODES", "ManifestRow", "Problem", "StudyImportError", "SubjectFacts",
            "read_manifest"]
@@ -62,13 +62,13 @@ class Problem:
         return {"row": self.row, "column": self.column, "message": self.message}
 
 
-class StudyImportError(ServiceError):
+class StudyImportError(DomainError):
     """The import is refused; ``problems`` lists every reason with its row and column."""
 
     def __init__(self, source: str, problems: list[Problem]) -> None:
         head = problems[0].text(source)
         more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
-        super().__init__(head + more, "manifest")
+        super().__init__("invalid", head + more, "manifest")
         self.source = source
         self.problems = problems
 

@@ -34,7 +34,7 @@ from gaitloop.accounts.users import hash_password
 from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS, SettingsError, validate
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Rating, StudyImport, StudySession, Subject, User
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError
 from gaitloop.runtime.audit import Actor, record
 from gaitloop.study.channel_maps import channel_map_by_name
 from gaitloop.study.import_sources import StudySource
@@ -210,7 +210,7 @@ def _prepare(db: Session, row: ManifestRow, raw: bytes, maps: dict[str, dict[str
         extra: dict[str, Any] = {} if row.transient_s is None else {"transient_s": row.transient_s}
         return prepare_upload(raw, fmt, row.sample_rate, channel_map=mapping,
                               filename=row.recording, **extra)
-    except ServiceError as exc:
+    except DomainError as exc:
         column = "channel_map" if exc.field == "channel_map_name" else (
             "transient_s" if exc.field == "transient_s" else "recording")
         problems.append(Problem(str(exc), row.row, column))
@@ -266,7 +266,7 @@ def _raters(db: Session, rows: list[ManifestRow], mapping: dict[str, str],
             continue
         try:
             code = check_code(name)
-        except ServiceError as exc:
+        except DomainError as exc:
             problems.append(Problem(f"rater {name!r} is not a pseudonymous code ({exc}); map it "
                                     "to an account instead", 1, column))
             continue
@@ -287,7 +287,7 @@ def _check_subjects(db: Session, subjects: dict[str, SubjectFacts],
     for code, facts in subjects.items():
         try:
             check_code(code)
-        except ServiceError as exc:
+        except DomainError as exc:
             problems.append(Problem(str(exc), facts.row, "subject"))
             continue
         if facts.ipg and len(facts.ipg) != len(SETTING_KEYS):
@@ -324,7 +324,7 @@ def _write(db: Session, actor: Actor, plan: ImportPlan, summary: ImportSummary,
                 created = create_subject(db, actor, {
                     "code": code, **facts.body,
                     "physiological_settings": dict(facts.ipg) if facts.ipg else None})
-        except ServiceError as exc:
+        except DomainError as exc:
             problems.append(Problem(str(exc), facts.row, _column(exc.field)))
             continue
         subject_ids[code] = created.id
@@ -353,7 +353,7 @@ def _write(db: Session, actor: Actor, plan: ImportPlan, summary: ImportSummary,
                         db.add(Rating(condition_id=cond.id, rater_id=ids[name], phase=phase,
                                       value=value))
                 db.flush()
-        except ServiceError as exc:
+        except DomainError as exc:
             column = _column(exc.field) if (exc.field or "").startswith("settings") else "recording"
             problems.append(Problem(str(exc), row.row, column))
             continue

@@ -41,6 +41,7 @@ from gaitloop.db.models import (
     TrialStep,
     User,
 )
+from gaitloop.errors import DomainError
 from gaitloop.exports.table_rows import map_raters
 from gaitloop.formats.recording_blob import encode_recording
 from gaitloop.formats.signal_files import read_signal_csv, signal_path
@@ -52,8 +53,8 @@ from gaitloop.study.protocol_plans import deviation_label
 __all__ = ["ImportError_", "import_package", "read_package"]
 
 
-class ImportError_(ValueError):
-    pass
+class ImportError_(DomainError):
+    """A data package that cannot be imported (not a gaitloop package, a bad table)."""
 
 
 def read_package(source: str | Path | bytes) -> tuple[dict[str, list[dict[str, Any]]],
@@ -63,19 +64,19 @@ def read_package(source: str | Path | bytes) -> tuple[dict[str, list[dict[str, A
     try:
         zf = zipfile.ZipFile(io.BytesIO(data))
     except zipfile.BadZipFile:
-        raise ImportError_("not a zip file (expected a gaitloop data package)") from None
+        raise ImportError_("invalid", "not a zip file (expected a gaitloop data package)") from None
     import json
 
     names = set(zf.namelist())
     if "datapackage.json" not in names:
-        raise ImportError_("the zip has no datapackage.json")
+        raise ImportError_("invalid", "the zip has no datapackage.json")
     meta = json.loads(zf.read("datapackage.json"))
     if (meta.get("gaitloop") or {}).get("format") != FORMAT:
-        raise ImportError_(f"unsupported package format {(meta.get('gaitloop') or {}).get('format')!r}")
+        raise ImportError_("invalid", f"unsupported package format {(meta.get('gaitloop') or {}).get('format')!r}")
     tables = {}
     for t in TABLE_ORDER:
         if f"{t}.csv" not in names:
-            raise ImportError_(f"the package has no {t}.csv")
+            raise ImportError_("invalid", f"the package has no {t}.csv")
         tables[t] = read_csv_table(t, zf.read(f"{t}.csv").decode("utf-8"))
     signals = {n: zf.read(n).decode("utf-8") for n in sorted(names) if n.startswith("signals/")}
     return tables, signals
@@ -110,7 +111,7 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
     for model, what in ((Subject, "subjects"), (StudySession, "sessions"),
                         (ModelVersion, "models")):
         if db.scalar(select(func.count()).select_from(model)):
-            raise ImportError_(f"the database is not empty (it has {what}); import needs an "
+            raise ImportError_("invalid", f"the database is not empty (it has {what}); import needs an "
                                "empty database")
     # people
     person: dict[str, int] = {}
@@ -140,7 +141,7 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
     sess_id: dict[int, int] = {}
     for s in tables["sessions"]:
         if s["subject"] not in subj_id:
-            raise ImportError_(f"session {s['session']}: unknown subject {s['subject']!r}")
+            raise ImportError_("invalid", f"session {s['session']}: unknown subject {s['subject']!r}")
         row = StudySession(subject_id=subj_id[s["subject"]], kind=s["kind"], status=s["status"],
                            operator_id=person.get(s["operator"]) if s["operator"] else None,
                            protocol=s["protocol"], ipg_settings=s["ipg_settings"],
@@ -180,7 +181,7 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
         if text is not None:
             enc = encode_recording(read_signal_csv(text, c["sample_rate"]))
             if enc.sha256 != c["sha256"]:
-                raise ImportError_(f"condition {c['condition']}: signal file does not match its "
+                raise ImportError_("invalid", f"condition {c['condition']}: signal file does not match its "
                                    "SHA-256")
             data, n_samples, channels = enc.data, enc.n_samples, enc.channels
             n_signals += 1

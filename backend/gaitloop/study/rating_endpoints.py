@@ -14,7 +14,6 @@ from gaitloop.study.rating_schemas import ConditionRatingsOut, RatingOut, Rating
 from gaitloop.study.ratings import StoredRating
 from gaitloop.study.session_endpoints import get_condition_or_404
 from gaitloop.web.deps import get_db
-from gaitloop.web.lookup import service_error
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, tags=["ratings"])
@@ -40,10 +39,7 @@ def post_ratings(condition_id: int, body: RatingsIn, principal: Principal = Depe
                  db: Session = Depends(get_db, scope="function")) -> dict[str, Any]:
     """One ``{phase, value}`` or ``{ratings: {phase: value}}``; values 1–3. A second rating of a
     phase overwrites the value, increments ``version`` and is audited (before → after)."""
-    try:
-        rows = rating_service.rate(db, principal, condition_id, body.as_mapping())
-    except rating_service.RatingError as exc:
-        raise service_error(exc) from None
+    rows = rating_service.rate(db, principal, condition_id, body.as_mapping())
     # a plain dict: ``response_model`` validates and serialises it once (a model instance
     # would be built here and then validated again)
     return {"condition_id": condition_id,

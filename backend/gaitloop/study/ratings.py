@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 from gaitloop.core.phases import PHASE_CODES
 from gaitloop.db.base import utcnow
 from gaitloop.db.models import Condition, Rating, StudySession, User
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError
 from gaitloop.runtime.audit import Actor, Change, record_many
 
 __all__ = [
@@ -37,7 +37,7 @@ __all__ = [
 
 
 
-class RatingError(ServiceError):
+class RatingError(DomainError):
     """A rating that cannot be stored (phase, value, closed session, not a person)."""
 
 
@@ -103,21 +103,24 @@ def rate(db: Session, actor: Actor, condition_id: int,
     or a closed session (409).
     """
     if actor.user_id is None:
-        raise RatingError("only people rate gait", "rater", 403)
+        raise RatingError("forbidden", "only people rate gait", "rater", status=403)
     conn = db.connection()
     rows = conn.execute(_READ, {"condition_id": condition_id, "rater_id": actor.user_id}).all()
     if not rows:
-        raise RatingError(f"condition {condition_id} not found", "condition_id", 404)
+        raise RatingError("not_found", f"condition {condition_id} not found", "condition_id",
+                          status=404)
     _, session_id, status, *_ = rows[0]
     if session_id is not None and status != "open":
-        raise RatingError(f"session {session_id} is {status}; ratings are closed",
-                          "condition_id", 409)
+        raise RatingError("conflict", f"session {session_id} is {status}; ratings are closed",
+                          "condition_id", status=409)
     for phase, value in values.items():
         if phase not in PHASE_CODES:
-            raise RatingError(f"unknown phase {phase!r}; phases are {', '.join(PHASE_CODES)}",
+            raise RatingError("invalid",
+                              f"unknown phase {phase!r}; phases are {', '.join(PHASE_CODES)}",
                               "phase")
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 3:
-            raise RatingError(f"{phase}: rating must be 1, 2 or 3, got {value!r}", "value")
+            raise RatingError("invalid", f"{phase}: rating must be 1, 2 or 3, got {value!r}",
+                              "value")
     now = utcnow()
     existing = {r[4]: StoredRating(r[3], condition_id, actor.user_id, r[4], r[5], r[6], r[7],
                                    r[8]) for r in rows if r[3] is not None}

@@ -12,15 +12,12 @@ from sqlalchemy.orm import Session
 
 from gaitloop.accounts.dependencies import Principal, require_roles
 from gaitloop.core.protocol import TRANSIENT_S
-from gaitloop.formats.recording_files import with_file_name
+from gaitloop.errors import DomainError
 from gaitloop.study import channel_map_endpoints as channel_map_routes
-from gaitloop.study import channel_maps as channel_map_service
 from gaitloop.study import recordings as recording_service
 from gaitloop.study.recording_schemas import RecordingOut
 from gaitloop.study.session_endpoints import get_condition_or_404
 from gaitloop.web.deps import get_db
-from gaitloop.web.errors import APIError
-from gaitloop.web.lookup import service_error
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, tags=["recordings"])
@@ -36,10 +33,10 @@ def _limit(request: Request) -> int:
     return int(getattr(request.app.state, "max_upload_bytes", DEFAULT_MAX_UPLOAD_BYTES))
 
 
-def _too_large(limit: int) -> APIError:
-    return APIError(413, "too_large",
-                    f"the upload exceeds the limit of {limit} bytes ({limit / 2**20:.1f} MiB); "
-                    "split the recording or lower the sample rate", "body")
+def _too_large(limit: int) -> DomainError:
+    return DomainError("too_large",
+                       f"the upload exceeds the limit of {limit} bytes ({limit / 2**20:.1f} MiB); "
+                       "split the recording or lower the sample rate", "body", status=413)
 
 
 async def upload_body(request: Request) -> bytes:
@@ -63,9 +60,9 @@ def _format(request: Request, explicit: str | None) -> str:
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype in _FORMATS:
         return _FORMATS[ctype]
-    raise APIError(415, "unsupported_media_type",
-                   "send the file as the body with Content-Type text/csv or application/json "
-                   "(or give ?format=csv|json)", "content-type")
+    raise DomainError("unsupported_media_type",
+                      "send the file as the body with Content-Type text/csv or application/json "
+                      "(or give ?format=csv|json)", "content-type", status=415)
 
 
 def _channel_map(text: str | None) -> dict[str, str] | None:
@@ -75,11 +72,11 @@ def _channel_map(text: str | None) -> dict[str, str] | None:
     try:
         value = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise APIError(422, "invalid", f"channel_map: not JSON ({exc.msg})", "channel_map") \
+        raise DomainError("invalid", f"channel_map: not JSON ({exc.msg})", "channel_map") \
             from None
     if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
-        raise APIError(422, "invalid", 'channel_map: a JSON object {"file column": "channel"}',
-                       "channel_map")
+        raise DomainError("invalid", 'channel_map: a JSON object {"file column": "channel"}',
+                          "channel_map")
     return value
 
 
@@ -116,22 +113,11 @@ def upload(
     stored."""
     condition = get_condition_or_404(db, condition_id)
     fmt = _format(request, format)
-    name = _file_name(request, filename, fmt)
-    if channel_map_name is None and principal.is_device:  # a device's own saved map applies
-        channel_map_name = channel_map_service.device_map_name(db, principal.token_id)
-    try:
-        mapping = channel_map_service.merged_channel_map(db, channel_map_name,
-                                                         _channel_map(channel_map))
-        row = recording_service.store_upload(
-            db, principal, condition, raw, fmt, sample_rate, transient_s=transient_s,
-            channel_map=mapping, filename=name)
-    except channel_map_service.ChannelMapNotFound as exc:
-        raise service_error(with_file_name(exc, name)) from None
-    except recording_service.UploadError as exc:
-        err = service_error(exc)
-        if err.status == 422:
-            err.code = "invalid_recording"
-        raise err from None
+    row = recording_service.store_upload(
+        db, principal, condition, raw, fmt, sample_rate, transient_s=transient_s,
+        channel_map_name=channel_map_name, channel_map=_channel_map(channel_map),
+        device_id=principal.token_id if principal.is_device else None,
+        filename=_file_name(request, filename, fmt))
     return RecordingOut(**recording_service.metadata(row))
 
 
@@ -145,10 +131,7 @@ def get_recording(
     db: Session = Depends(get_db, scope="function"),
 ) -> RecordingOut | PlainTextResponse:
     condition = get_condition_or_404(db, condition_id)
-    row = recording_service.recording_of(db, condition.id)
-    if row is None:
-        raise APIError(404, "not_found", f"condition {condition_id} has no recording",
-                       "condition_id")
+    row = recording_service.require_recording(db, condition.id)
     if download == "csv":
         return PlainTextResponse(
             recording_service.recording_csv(row), media_type="text/csv",

@@ -24,6 +24,7 @@ from gaitloop.core.features import extract_features
 from gaitloop.core.protocol import TRANSIENT_S
 from gaitloop.core.signals import CHANNEL_UNITS, RecordingError
 from gaitloop.db.models import Condition, Recording, Trial, TrialStep
+from gaitloop.errors import DomainError
 from gaitloop.formats.feature_json import features_to_json, skip_s_of
 from gaitloop.formats.recording_blob import EncodedRecording, decode_recording, encode_recording
 from gaitloop.formats.recording_files import (
@@ -33,13 +34,23 @@ from gaitloop.formats.recording_files import (
     with_file_name,
 )
 from gaitloop.runtime.audit import Actor, record
+from gaitloop.study.channel_maps import ChannelMapNotFound, device_map_name, merged_channel_map
 
 __all__ = ["PreparedUpload", "UploadError", "metadata", "prepare_upload", "recording_csv",
-           "recording_of", "store_prepared", "store_upload"]
+           "recording_of", "require_recording", "store_prepared", "store_upload"]
 
 
 def recording_of(db: Session, condition_id: int) -> Recording | None:
     return db.scalar(select(Recording).where(Recording.condition_id == condition_id))
+
+
+def require_recording(db: Session, condition_id: int) -> Recording:
+    """The condition's recording, or DomainError 404."""
+    row = recording_of(db, condition_id)
+    if row is None:
+        raise DomainError("not_found", f"condition {condition_id} has no recording",
+                          "condition_id", status=404)
+    return row
 
 
 @dataclass(frozen=True)
@@ -139,17 +150,28 @@ def store_upload(
     *,
     transient_s: float = TRANSIENT_S,
     channel_map: Mapping[str, str] | None = None,
+    channel_map_name: str | None = None,
+    device_id: int | None = None,
     filename: str | None = None,
 ) -> Recording:
     """Validate ``raw``, compute features and store it for ``condition``
-    (:func:`prepare_upload` then :func:`store_prepared`; the arguments are theirs).
+    (:func:`prepare_upload` then :func:`store_prepared`; the arguments are theirs). Columns are
+    renamed by the saved map ``channel_map_name`` — for a device (``device_id``) that names
+    none, by its own saved map — with the entries of ``channel_map`` on top.
 
     Raises:
-        UploadError (422, or 409 when the condition already has a recording).
+        UploadError (422, 404 for an unknown saved map, or 409 when the condition already has
+        a recording), naming the file.
     """
+    if channel_map_name is None and device_id is not None:
+        channel_map_name = device_map_name(db, device_id)
+    try:
+        mapping = merged_channel_map(db, channel_map_name, channel_map)
+    except ChannelMapNotFound as exc:
+        raise with_file_name(exc, filename) from None
     _refuse_second(db, condition, filename)  # before parsing: the cheap refusal first
     prepared = prepare_upload(raw, fmt, sample_rate, transient_s=transient_s,
-                              channel_map=channel_map, filename=filename)
+                              channel_map=mapping, filename=filename)
     return store_prepared(db, actor, condition, prepared)
 
 

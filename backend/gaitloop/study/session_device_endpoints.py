@@ -4,78 +4,48 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends, Request
-from pydantic import BaseModel, ConfigDict, Field
+from fastapi import APIRouter, Depends, Request, Response
 from sqlalchemy.orm import Session
+from sse_starlette import EventSourceResponse
 
 from gaitloop.accounts.dependencies import Principal, require_roles
-from gaitloop.db.hooks import on_commit
-from gaitloop.db.models import Condition, StudySession
-from gaitloop.runtime import audit
-from gaitloop.study.session_walker import session_stream
+from gaitloop.study import session_walker as walker_service
+from gaitloop.study.session_schemas import WalkIn, WalkOut
 from gaitloop.web.deps import get_db
-from gaitloop.web.errors import APIError
 from gaitloop.web.routing import TransactionRoute
-from gaitloop.web.sse import StreamTicket, admit_stream, event_stream_response
+from gaitloop.web.sse import StreamTicket, admit_stream, event_stream_response, stream_responses
 
 router = APIRouter(route_class=TransactionRoute, prefix="/sessions", tags=["sessions"])
 _walk = require_roles("therapist", "clinician")
 _read = require_roles("therapist", "clinician", read=True)
 
 
-class WalkIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    condition_id: int
-    speedup: float = Field(1.0, ge=0.1, le=200, description="× real time")
-
-
-def _session(db: Session, session_id: int) -> StudySession:
-    visit = db.get(StudySession, session_id)
-    if visit is None:
-        raise APIError(404, "not_found", f"session {session_id} not found")
-    return visit
-
-
-@router.post("/{session_id}/virtual-device", status_code=202,
+@router.post("/{session_id}/virtual-device", status_code=202, response_model=WalkOut,
              summary="Walk a condition on the virtual Lokomat (live signals, then its recording)")
 def walk(session_id: int, body: WalkIn, request: Request,
          db: Session = Depends(get_db, scope="function"),
          who: Principal = Depends(_walk)) -> dict[str, Any]:
-    visit = _session(db, session_id)
-    if visit.kind != "data_collection" or visit.status != "open":
-        raise APIError(409, "not_open", "only an open data-collection session can be walked")
-    cond = db.get(Condition, body.condition_id)
-    if cond is None or cond.session_id != session_id:
-        raise APIError(404, "not_found", f"condition {body.condition_id} is not in this session",
-                       "condition_id")
-    audit.record(db, who, "session.virtual_walk", "session", session_id, None,
-                 {"condition_id": cond.id, "speedup": body.speedup})
-    walkers = request.app.state.session_walkers
-    on_commit(db, lambda: walkers.walk(session_id, cond.id, body.speedup))
-    return {"session_id": session_id, "condition_id": cond.id, "speedup": body.speedup,
-            "walking": True}
+    return walker_service.start_walk(db, who, request.app.state.session_walkers, session_id,
+                                     body.condition_id, body.speedup)
 
 
-@router.delete("/{session_id}/virtual-device", status_code=204, summary="Stop the virtual walk")
+@router.delete("/{session_id}/virtual-device", status_code=204, response_class=Response,
+               summary="Stop the virtual walk",
+               responses={204: {"description": "the walk stopped (or none was walking)"}})
 def stop(session_id: int, request: Request, db: Session = Depends(get_db, scope="function"),
          who: Principal = Depends(_walk)) -> None:
-    _session(db, session_id)
-    request.app.state.session_walkers.stop(session_id)
-    audit.record(db, who, "session.virtual_stop", "session", session_id)
+    walker_service.stop_walk(db, who, request.app.state.session_walkers, session_id)
 
 
-@router.get("/{session_id}/events",
+@router.get("/{session_id}/events", response_class=EventSourceResponse,
+            responses=stream_responses("measurement and recording_stored"),
             summary="Live session events (SSE): measurement, recording_stored")
 def session_events(session_id: int, request: Request,
                    ticket: StreamTicket = Depends(admit_stream, scope="function"),
                    db: Session = Depends(get_db, scope="function"),
-                   _: Principal = Depends(_read)):  # type: ignore[no-untyped-def]
-    _session(db, session_id)
+                   _: Principal = Depends(_read)) -> EventSourceResponse:
+    walker_service.require_session(db, session_id)
     walkers = request.app.state.session_walkers
-
-    def state(_s: Session) -> dict[str, Any]:
-        return {"session_id": session_id, "walking_condition_id": walkers.walking(session_id)}
-
-    return event_stream_response(request, session_stream(session_id), state, request_session=db,
-                                 ticket=ticket)
+    return event_stream_response(request, walker_service.session_stream(session_id),
+                                 lambda _s: walker_service.walk_state(walkers, session_id),
+                                 request_session=db, ticket=ticket)

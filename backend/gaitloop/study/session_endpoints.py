@@ -2,35 +2,28 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from typing import Any
 
 from fastapi import APIRouter, Depends, Query
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop.accounts.dependencies import Principal, require_roles
-from gaitloop.accounts.sign_in import aware
 from gaitloop.db.base import utcnow
-from gaitloop.db.models import Condition, Recording, StudySession
-from gaitloop.study import ratings as rating_service
+from gaitloop.db.models import Condition, StudySession
 from gaitloop.study import sessions as session_service
-from gaitloop.study.protocol_plans import BWS_BASIS
 from gaitloop.study.session_schemas import (
     ConditionIn,
     ConditionOut,
     ProtocolOut,
-    ProtocolSetOut,
     SessionIn,
     SessionOut,
     SessionPatch,
     TimerIn,
     TimerOut,
 )
-from gaitloop.study.sessions import SessionError
 from gaitloop.study.subject_endpoints import get_subject_or_404
 from gaitloop.web.deps import get_db
-from gaitloop.web.errors import APIError
-from gaitloop.web.lookup import get_or_404, service_error
+from gaitloop.web.lookup import get_or_404
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, tags=["sessions"])
@@ -46,12 +39,6 @@ def get_condition_or_404(db: Session, condition_id: int) -> Condition:
     return get_or_404(db, Condition, condition_id, "condition")
 
 
-def _recorded(db: Session, ids: list[int]) -> set[int]:
-    if not ids:
-        return set()
-    return set(db.scalars(select(Recording.condition_id).where(Recording.condition_id.in_(ids))))
-
-
 def condition_out(c: Condition, has_recording: bool) -> ConditionOut:
     return ConditionOut(id=c.id, session_id=c.session_id, index=c.index, settings=c.settings,
                         protocol_set=c.protocol_set, label=c.label, plan=c.plan,
@@ -62,7 +49,7 @@ def session_out(db: Session, s: StudySession, with_conditions: bool = False) -> 
     conditions = None
     if with_conditions:
         rows = session_service.conditions_of(db, s.id)
-        recorded = _recorded(db, [c.id for c in rows])
+        recorded = session_service.recorded_conditions(db, [c.id for c in rows])
         conditions = [condition_out(c, c.id in recorded) for c in rows]
     return SessionOut(
         id=s.id, subject_id=s.subject_id, kind=s.kind, status=s.status,
@@ -78,14 +65,11 @@ def create_session(body: SessionIn, principal: Principal = Depends(writer),
     """Open a session for a subject; ``protocol: "table8"`` (the paper's Table VIII) or
     ``"multi_deviation"`` (seeded by ``seed`` and the subject code) plans its 32 conditions."""
     subject = get_subject_or_404(db, body.subject_id)
-    try:
-        s = session_service.create_session(
-            db, principal, subject, kind=body.kind, protocol=body.protocol,
-            ipg_settings=body.ipg_settings, fixed_settings=body.fixed_settings,
-            hardware_notes=body.hardware_notes, seed=body.seed,
-        )
-    except SessionError as exc:
-        raise service_error(exc) from None
+    s = session_service.create_session(
+        db, principal, subject, kind=body.kind, protocol=body.protocol,
+        ipg_settings=body.ipg_settings, fixed_settings=body.fixed_settings,
+        hardware_notes=body.hardware_notes, seed=body.seed,
+    )
     return session_out(db, s, with_conditions=True)
 
 
@@ -98,12 +82,8 @@ def list_sessions(
     _: Principal = Depends(reader),
     db: Session = Depends(get_db, scope="function"),
 ) -> list[SessionOut]:
-    q = select(StudySession).order_by(StudySession.id.desc()).limit(limit).offset(offset)
-    if subject_id is not None:
-        q = q.where(StudySession.subject_id == subject_id)
-    if kind is not None:
-        q = q.where(StudySession.kind == kind)
-    return [session_out(db, s) for s in db.scalars(q)]
+    return [session_out(db, s)
+            for s in session_service.list_sessions(db, subject_id, kind, limit, offset)]
 
 
 @router.get("/sessions/{session_id}", response_model=SessionOut, summary="One session")
@@ -117,10 +97,7 @@ def get_session(session_id: int, _: Principal = Depends(reader),
 def patch_session(session_id: int, body: SessionPatch, principal: Principal = Depends(writer),
                   db: Session = Depends(get_db, scope="function")) -> SessionOut:
     s = get_session_or_404(db, session_id)
-    try:
-        session_service.update_session(db, principal, s, **body.model_dump(exclude_unset=True))
-    except SessionError as exc:
-        raise service_error(exc) from None
+    session_service.update_session(db, principal, s, **body.model_dump(exclude_unset=True))
     return session_out(db, s)
 
 
@@ -130,10 +107,7 @@ def add_condition(session_id: int, body: ConditionIn, principal: Principal = Dep
                   db: Session = Depends(get_db, scope="function")) -> ConditionOut:
     """Validated against device range, grid and the subject's safety bounds."""
     s = get_session_or_404(db, session_id)
-    try:
-        cond = session_service.add_condition(db, principal, s, body.settings, body.label)
-    except SessionError as exc:
-        raise service_error(exc) from None
+    cond = session_service.add_condition(db, principal, s, body.settings, body.label)
     return condition_out(cond, False)
 
 
@@ -141,45 +115,16 @@ def add_condition(session_id: int, body: ConditionIn, principal: Principal = Dep
 def get_condition(condition_id: int, _: Principal = Depends(reader),
                   db: Session = Depends(get_db, scope="function")) -> ConditionOut:
     c = get_condition_or_404(db, condition_id)
-    return condition_out(c, bool(_recorded(db, [c.id])))
+    return condition_out(c, bool(session_service.recorded_conditions(db, [c.id])))
 
 
 @router.get("/sessions/{session_id}/protocol", response_model=ProtocolOut,
             summary="Walk through the protocol: the sets and the current one")
 def get_protocol(session_id: int, principal: Principal = Depends(reader),
-                 db: Session = Depends(get_db, scope="function")) -> ProtocolOut:
+                 db: Session = Depends(get_db, scope="function")) -> dict[str, Any]:
     """The planned sets with targets; ``current`` is the first set the caller has not rated in
     all four phases (for callers who do not rate: the first set nobody has rated completely)."""
-    s = get_session_or_404(db, session_id)
-    if s.protocol is None:
-        raise APIError(404, "not_found", f"session {session_id} has no protocol", "session_id")
-    rows = [c for c in session_service.conditions_of(db, s.id) if c.protocol_set is not None]
-    ids = [c.id for c in rows]
-    recorded = _recorded(db, ids)
-    mine = rating_service.phases_rated(db, ids, principal.user_id or -1)
-    is_rater = principal.role == "therapist"
-    by_anyone = set() if is_rater else rating_service.rated_by_anyone(db, ids)
-    codes = rating_service.PHASE_CODES
-    sets = []
-    for c in rows:
-        plan = c.plan or {}
-        complete = mine[c.id] >= set(codes) if is_rater else c.id in by_anyone
-        sets.append(ProtocolSetOut(
-            condition_id=c.id, set=c.protocol_set or 0, group=plan.get("group", ""),
-            label=c.label, target=c.settings, requested=plan.get("requested", {}),
-            adjusted=plan.get("adjusted", []), clipped=bool(plan.get("clipped")),
-            no_change=bool(plan.get("no_change")), has_recording=c.id in recorded,
-            phases_rated=[p for p in codes if p in mine[c.id]], complete=complete,
-            started_at=_iso(c.started_at), steady_at=_iso(c.steady_at),
-        ))
-    current = next((x for x in sets if not x.complete), None)
-    return ProtocolOut(session_id=s.id, protocol=s.protocol, bws_basis=BWS_BASIS,
-                       total=len(sets), done=sum(x.complete for x in sets), current=current,
-                       sets=sets, now=utcnow().isoformat())
-
-
-def _iso(when: datetime | None) -> str | None:
-    return None if when is None else aware(when).isoformat()
+    return session_service.protocol_view(db, principal, get_session_or_404(db, session_id))
 
 
 @router.post("/conditions/{condition_id}/timer", response_model=TimerOut,
@@ -188,9 +133,6 @@ def mark_timer(condition_id: int, body: TimerIn, principal: Principal = Depends(
                db: Session = Depends(get_db, scope="function")) -> TimerOut:
     """What a reload or another tablet needs to resume the set's timer; audited."""
     c = get_condition_or_404(db, condition_id)
-    try:
-        session_service.mark_timer(db, principal, c, body.phase)
-    except session_service.SessionError as exc:
-        raise service_error(exc) from None
-    return TimerOut(condition_id=c.id, started_at=_iso(c.started_at), steady_at=_iso(c.steady_at),
-                    now=utcnow().isoformat())
+    session_service.mark_timer(db, principal, c, body.phase)
+    return TimerOut(condition_id=c.id, started_at=session_service.iso(c.started_at),
+                    steady_at=session_service.iso(c.steady_at), now=utcnow().isoformat())

@@ -15,6 +15,11 @@ __all__ = [
     "ProtocolSetOut",
     "SessionIn",
     "SessionOut",
+    "SessionPatch",
+    "TimerIn",
+    "TimerOut",
+    "WalkIn",
+    "WalkOut",
 ]
 
 
@@ -126,3 +131,17 @@ class TimerOut(BaseModel):
     started_at: str | None
     steady_at: str | None
     now: str
+
+
+class WalkIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    condition_id: int
+    speedup: float = Field(1.0, ge=0.1, le=200, description="× real time")
+
+
+class WalkOut(BaseModel):
+    session_id: int
+    condition_id: int
+    speedup: float
+    walking: bool = Field(description="the virtual Lokomat walks the condition (once committed)")

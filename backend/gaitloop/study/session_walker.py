@@ -14,6 +14,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from sqlalchemy import select
@@ -24,17 +25,23 @@ from gaitloop.core.settings import as_array
 from gaitloop.core.signals import Recording, RecordingError
 from gaitloop.db.base import utcnow
 from gaitloop.db.engine import read_only
+from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import Condition, StudySession, Subject
 from gaitloop.db.models import Recording as RecordingRow
+from gaitloop.errors import DomainError
 from gaitloop.formats.feature_json import features_to_json
 from gaitloop.formats.recording_blob import encode_recording
 from gaitloop.runtime import audit, events
+from gaitloop.runtime.audit import Actor
 from gaitloop.runtime.plot_feed import PlotFeed
 from gaitloop.runtime.virtual_device import VirtualDevice, body_seed, virtual_body
 
 log = logging.getLogger("gaitloop.walker")
 
-__all__ = ["SessionWalkers", "WalkerConfig", "session_stream"]
+__all__ = [
+    "SessionWalkers", "WalkerConfig", "require_session", "session_stream", "start_walk",
+    "stop_walk", "walk_state",
+]
 
 
 def session_stream(session_id: int) -> str:
@@ -187,3 +194,43 @@ class SessionWalkers:
             events.publish(s, session_stream(session_id), "recording_stored",
                            {"condition_id": condition_id, "recording_id": row.id,
                             "n_samples": enc.n_samples})
+
+
+def require_session(db: Session, session_id: int) -> StudySession:
+    """The session ``session_id``, or DomainError 404."""
+    visit = db.get(StudySession, session_id)
+    if visit is None:
+        raise DomainError("not_found", f"session {session_id} not found", status=404)
+    return visit
+
+
+def start_walk(db: Session, actor: Actor, walkers: SessionWalkers, session_id: int,
+               condition_id: int, speedup: float) -> dict[str, Any]:
+    """Walk ``condition_id`` of an open data-collection session on the virtual Lokomat, once
+    the request commits (audited); 409 for another session, 404 for a condition not in it."""
+    visit = require_session(db, session_id)
+    if visit.kind != "data_collection" or visit.status != "open":
+        raise DomainError("not_open", "only an open data-collection session can be walked",
+                          status=409)
+    cond = db.get(Condition, condition_id)
+    if cond is None or cond.session_id != session_id:
+        raise DomainError("not_found", f"condition {condition_id} is not in this session",
+                          "condition_id", status=404)
+    audit.record(db, actor, "session.virtual_walk", "session", session_id, None,
+                 {"condition_id": cond.id, "speedup": speedup})
+    cond_id = cond.id
+    on_commit(db, lambda: walkers.walk(session_id, cond_id, speedup))
+    return {"session_id": session_id, "condition_id": cond_id, "speedup": speedup,
+            "walking": True}
+
+
+def stop_walk(db: Session, actor: Actor, walkers: SessionWalkers, session_id: int) -> None:
+    """Stop the session's virtual walk now (audited)."""
+    require_session(db, session_id)
+    walkers.stop(session_id)
+    audit.record(db, actor, "session.virtual_stop", "session", session_id)
+
+
+def walk_state(walkers: SessionWalkers, session_id: int) -> dict[str, Any]:
+    """The session stream's ``state`` snapshot: which condition walks."""
+    return {"session_id": session_id, "walking_condition_id": walkers.walking(session_id)}

@@ -9,9 +9,8 @@ from gaitloop.accounts.dependencies import Principal, require_roles
 from gaitloop.db.models import Subject
 from gaitloop.study import subjects as subject_service
 from gaitloop.study.subject_schemas import SubjectIn, SubjectOut, SubjectPatch
-from gaitloop.study.subjects import SubjectError
 from gaitloop.web.deps import get_db
-from gaitloop.web.lookup import get_or_404, service_error
+from gaitloop.web.lookup import get_or_404
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, prefix="/subjects", tags=["subjects"])
@@ -34,10 +33,7 @@ def _out(s: Subject) -> SubjectOut:
 @router.post("", response_model=SubjectOut, status_code=201, summary="Register a subject")
 def create(body: SubjectIn, principal: Principal = Depends(writer),
            db: Session = Depends(get_db, scope="function")) -> SubjectOut:
-    try:
-        subject = subject_service.create_subject(db, principal, body.model_dump())
-    except SubjectError as exc:
-        raise service_error(exc) from None
+    subject = subject_service.create_subject(db, principal, body.model_dump())
     return _out(subject)
 
 
@@ -57,8 +53,5 @@ def get(subject_id: int, _: Principal = Depends(reader),
 def patch(subject_id: int, body: SubjectPatch, principal: Principal = Depends(writer),
           db: Session = Depends(get_db, scope="function")) -> SubjectOut:
     subject = get_subject_or_404(db, subject_id)
-    try:
-        subject_service.update_subject(db, subject, principal, body.model_dump(exclude_unset=True))
-    except SubjectError as exc:
-        raise service_error(exc) from None
+    subject_service.update_subject(db, subject, principal, body.model_dump(exclude_unset=True))
     return _out(subject)

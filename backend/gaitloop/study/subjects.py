@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 
 from gaitloop.core.settings import SETTING_KEYS, SettingsError, setting, validate
 from gaitloop.db.models import Subject
-from gaitloop.errors import ServiceError
+from gaitloop.errors import DomainError
 from gaitloop.runtime.audit import Actor, record
 
 __all__ = [
@@ -46,7 +46,7 @@ _DIGITS8 = re.compile(r"(?<!\d)\d{8}(?!\d)")
 _DASHED = re.compile(r"(?<!\d)(\d{1,4})-(\d{1,2})-(\d{1,4})(?!\d)")
 
 
-class SubjectError(ServiceError):
+class SubjectError(DomainError):
     """Bad subject data, naming the field."""
 
 
@@ -77,15 +77,17 @@ def check_code(code: str) -> str:
     """The code, upper-cased and stripped, or SubjectError explaining the rule it breaks."""
     code = code.strip().upper()
     if not CODE_PATTERN.match(code):
-        raise SubjectError(f"code must be {CODE_RULE}", "code")
+        raise SubjectError("invalid", f"code must be {CODE_RULE}", "code")
     if not any(ch.isdigit() for ch in code):
-        raise SubjectError("code must contain a digit (a pseudonym such as S-07, not a name)",
+        raise SubjectError("invalid",
+                           "code must contain a digit (a pseudonym such as S-07, not a name)",
                            "code")
     if _LETTER_RUN.search(code):
-        raise SubjectError("code looks like a name (5 or more letters in a row); use a pseudonym",
+        raise SubjectError("invalid",
+                           "code looks like a name (5 or more letters in a row); use a pseudonym",
                            "code")
     if _looks_like_date(code):
-        raise SubjectError("code looks like a date (of birth?); use a pseudonym", "code")
+        raise SubjectError("invalid", "code looks like a date (of birth?); use a pseudonym", "code")
     return code
 
 
@@ -96,23 +98,24 @@ def check_bounds(bounds: Mapping[str, Any]) -> dict[str, list[float]]:
         field = f"safety_bounds.{key}"
         if key not in SETTING_KEYS:
             raise SubjectError(
+                "invalid",
                 f"{key!r} is not an adapted setting; bounds apply to {', '.join(SETTING_KEYS)}",
-                field,
-            )
+                field)
         try:
             lo, hi = (float(v) for v in pair)
         except (TypeError, ValueError):
-            raise SubjectError(f"{key}: bounds must be [lo, hi] numbers", field) from None
+            raise SubjectError("invalid", f"{key}: bounds must be [lo, hi] numbers",
+                               field) from None
         spec = setting(key)
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise SubjectError(f"{key}: bounds must be finite numbers", field)
+            raise SubjectError("invalid", f"{key}: bounds must be finite numbers", field)
         if lo > hi:
-            raise SubjectError(f"{key}: lower bound {lo:g} is above upper bound {hi:g}", field)
+            raise SubjectError("invalid", f"{key}: lower bound {lo:g} is above upper bound {hi:g}",
+                               field)
         if lo < spec.lo - 1e-9 or hi > spec.hi + 1e-9:
-            raise SubjectError(
-                f"{key}: bounds {lo:g}–{hi:g} {spec.unit} leave the device range "
-                f"{spec.lo:g}–{spec.hi:g}", field,
-            )
+            raise SubjectError("invalid",
+                               f"{key}: bounds {lo:g}–{hi:g} {spec.unit} leave the device range "
+                               f"{spec.lo:g}–{spec.hi:g}", field)
         out[key] = [lo, hi]
     return out
 
@@ -136,13 +139,13 @@ def check_ipg(values: Mapping[str, Any], bounds: Mapping[str, tuple[float, float
     """The seven IPG settings validated against range, grid and the subject's bounds."""
     unknown = [k for k in values if k not in SETTING_KEYS]
     if unknown:
-        raise SubjectError(f"{unknown[0]!r} is not an adapted setting",
+        raise SubjectError("invalid", f"{unknown[0]!r} is not an adapted setting",
                            f"physiological_settings.{unknown[0]}")
     try:
         return validate(values, bounds)
     except SettingsError as exc:
-        raise SubjectError(str(exc), f"physiological_settings.{exc.field}" if exc.field
-                           else "physiological_settings") from None
+        raise SubjectError("invalid", str(exc), f"physiological_settings.{exc.field}" if exc.field
+                                                else "physiological_settings") from None
 
 
 def subject_snapshot(s: Subject) -> dict[str, Any]:
@@ -154,7 +157,7 @@ def subject_snapshot(s: Subject) -> dict[str, Any]:
 def _unique(db: Session, code: str, own_id: int | None = None) -> None:
     other = db.scalar(select(Subject.id).where(Subject.code == code))
     if other is not None and other != own_id:
-        raise SubjectError(f"subject code {code!r} is taken", "code", status=409)
+        raise SubjectError("conflict", f"subject code {code!r} is taken", "code", status=409)
 
 
 def create_subject(db: Session, actor: Actor, data: Mapping[str, Any]) -> Subject:

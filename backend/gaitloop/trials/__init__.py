@@ -4,7 +4,8 @@ measurement and a recommendation; recommenders built from stored model versions;
 client draws it; replaying logged trials under another model; device ingest.
 
 Modules: ``actions`` (units of work on a trial), ``engine``, ``recommenders``, ``view``,
-``replay``, ``schemas``, ``endpoints`` (``/trials``) and ``device_endpoints`` (``/devices``).
+``replay``, ``device_ingest`` (a robot adapter's samples and settings), ``schemas``,
+``endpoints`` (``/trials``) and ``device_endpoints`` (``/devices``).
 
 May import: core, sim, db, formats, runtime, web and the other domains (never api, viz, demo, cli).
 """

@@ -27,6 +27,7 @@ from gaitloop.db.models import (
     Trial,
     TrialStep,
 )
+from gaitloop.errors import DomainError
 from gaitloop.exports.study_tables import StudyFilter, clean_json
 from gaitloop.formats.feature_json import mean_matrix
 from gaitloop.trials.recommenders import _bounds, recommendation_dict, recommender_for
@@ -34,10 +35,8 @@ from gaitloop.trials.recommenders import _bounds, recommendation_dict, recommend
 __all__ = ["ReplayError", "replay", "same_recommendation"]
 
 
-class ReplayError(ValueError):
-    def __init__(self, status: int, code: str, message: str) -> None:
-        super().__init__(message)
-        self.status, self.code, self.message = status, code, message
+class ReplayError(DomainError):
+    """A replay that cannot run (the model version is unknown, not ready or unreadable)."""
 
 
 def _key(rec: dict[str, Any] | None) -> tuple[str, int] | None:
@@ -60,12 +59,13 @@ def replay(
 ) -> dict[str, Any]:
     row = session.get(ModelVersion, model_id)
     if row is None or row.status != "ready":
-        raise ReplayError(404, "not_found", f"model {model_id} is not a ready model version")
+        raise ReplayError("not_found", f"model {model_id} is not a ready model version",
+                          "model_id", status=404)
     strategy = strategy or row.strategy or "paper"
     try:
         recommender = recommender_for(row, strategy, seed=0)
     except ValueError as exc:
-        raise ReplayError(422, "invalid", str(exc)) from None
+        raise ReplayError("invalid", str(exc), "model_id") from None
     q = (select(TrialStep, Trial, Condition, Recording.features, Subject)
          .join(Trial, Trial.id == TrialStep.trial_id)
          .join(StudySession, StudySession.id == Trial.session_id)

@@ -2,13 +2,29 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat
 
 from gaitloop.web.schemas import LiveStrategy, RatingValue, RowId
 
-__all__ = ["ApplyIn", "DeviceSettingsIn", "ResponseIn", "SamplesIn", "StepRatingsIn", "TrialIn"]
+__all__ = [
+    "ApplyIn",
+    "DeviceSettingsIn",
+    "DeviceSettingsOut",
+    "PhysiologicalOut",
+    "RecommendRequestedOut",
+    "ResponseIn",
+    "ResponseOut",
+    "SamplesIn",
+    "SamplesOut",
+    "StepRatingsIn",
+    "StepRatingsOut",
+    "StepStateOut",
+    "TrialIn",
+    "TrialListItemOut",
+    "TrialStateOut",
+]
 
 
 class TrialIn(BaseModel):
@@ -65,3 +81,112 @@ class DeviceSettingsIn(BaseModel):
 
     settings: dict[str, FiniteFloat] = Field(
         description="settings now in effect on the robot (finite numbers: NaN and ±inf are 422)")
+
+
+class TrialSubjectOut(BaseModel):
+    id: int
+    code: str
+    height_cm: float
+    weight_kg: float
+    safety_bounds: dict[str, Any] | None = Field(description="{setting: [lo, hi]}")
+
+
+class ModelRefOut(BaseModel):
+    id: int
+    version: int
+
+
+class StepStateOut(BaseModel):
+    """Step ``index``: the condition walked after ``index`` adaptations, its recommendation,
+    the clinician's response and the change applied."""
+
+    index: int
+    condition_id: int
+    model_id: int | None
+    strategy: str | None
+    measured: bool
+    recommendation: dict[str, Any] | None = Field(
+        description="setting, direction, from, to, proposed settings…; or stop")
+    algorithm_stop: bool | None
+    response: str | None = Field(description="agree | disagree | unsure")
+    response_reason: str | None
+    response_by: str | None = Field(description="the responder's username")
+    response_at: str | None
+    applied_settings: dict[str, float] | None
+    applied_change: dict[str, Any] | None = Field(description="{source, changes: {key: {from, "
+                                                              "to}}}")
+    applied_at: str | None
+    ratings_sum: int | None
+    therapist_physiological: bool | None
+
+
+class TrialStateOut(BaseModel):
+    """Everything a client needs to draw a trial (also the SSE ``state`` event)."""
+
+    id: int
+    state: str = Field(description="running | finished | aborted")
+    phase: str = Field(description="measuring | awaiting_ratings | awaiting_response | finished")
+    subject: TrialSubjectOut
+    session_id: int
+    device: str
+    scenario: int | None
+    speedup: float
+    strategy: str
+    model: ModelRefOut | None
+    initial_settings: dict[str, float]
+    current_settings: dict[str, float]
+    fixed_settings: dict[str, float]
+    steps: list[StepStateOut]
+    outcome: dict[str, Any] | None = Field(description="set when the trial finishes")
+    started_at: str | None
+    finished_at: str | None
+
+
+class TrialListItemOut(BaseModel):
+    id: int
+    subject: str = Field(description="the subject's code")
+    state: str
+    device: str
+    scenario: int | None
+    strategy: str
+    model_id: int | None
+    started_at: str | None
+    outcome: dict[str, Any] | None
+
+
+class ResponseOut(BaseModel):
+    step: int
+    response: str | None
+    reason: str | None
+    client_id: str | None
+    duplicate: bool = Field(description="this client_id was logged already: nothing changed")
+
+
+class StepRatingsOut(BaseModel):
+    step: int
+    ratings_sum: int | None
+
+
+class RecommendRequestedOut(BaseModel):
+    step: int
+    requested: bool
+
+
+class PhysiologicalOut(BaseModel):
+    step: int
+    therapist_physiological: bool
+
+
+class SamplesOut(BaseModel):
+    """What became of a chunk: ``progress`` (0–1) while a step is measured, ``measured_step``
+    once the chunk completed its measurement."""
+
+    accepted: int
+    measuring: bool
+    progress: float | None = None
+    measured_step: int | None = None
+
+
+class DeviceSettingsOut(BaseModel):
+    step: int
+    measuring: bool

@@ -10,10 +10,10 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gaitloop.core.settings import FIXED_DEFAULTS
-from gaitloop.db.models import ModelVersion, StudySession, Subject, TrialStep, User
+from gaitloop.db.models import ModelVersion, StudySession, Subject, Trial, TrialStep, User
 from gaitloop.trials.actions import _steps, _trial
 
-__all__ = ["trial_state"]
+__all__ = ["trial_list", "trial_state"]
 
 
 def _step_state(s: TrialStep, usernames: dict[int, str]) -> dict[str, Any]:
@@ -76,3 +76,17 @@ def trial_state(session: Session, trial_id: int) -> dict[str, Any]:
         "started_at": trial.started_at.isoformat() if trial.started_at else None,
         "finished_at": trial.finished_at.isoformat() if trial.finished_at else None,
     }
+
+
+def trial_list(session: Session, subject_id: int | None = None,
+               limit: int = 100) -> list[dict[str, Any]]:
+    """Trials newest first (``limit`` clamped to 1–1000), of one subject if given."""
+    q = select(Trial, Subject.code).join(StudySession, StudySession.id == Trial.session_id).join(
+        Subject, Subject.id == StudySession.subject_id).order_by(Trial.id.desc()).limit(
+        min(max(limit, 1), 1000))
+    if subject_id is not None:
+        q = q.where(Subject.id == subject_id)
+    return [{"id": t.id, "subject": code, "state": t.state, "device": t.device,
+             "scenario": t.scenario, "strategy": t.strategy, "model_id": t.model_id,
+             "started_at": t.started_at.isoformat() if t.started_at else None,
+             "outcome": t.outcome} for t, code in session.execute(q)]

@@ -19,7 +19,7 @@ from fastapi import Request
 from sqlalchemy.orm import Session
 
 from gaitloop.db.engine import mark_read_only, read_only
-from gaitloop.web.errors import APIError
+from gaitloop.errors import DomainError
 from gaitloop.web.schemas import MAX_ID
 
 __all__ = [
@@ -79,13 +79,13 @@ async def _refuse_nul(request: Request) -> None:
     it)."""
     for name, value in [*request.path_params.items(), *request.query_params.multi_items()]:
         if "\x00" in str(value):
-            raise APIError(422, "invalid", f"{name}: {_NUL_MESSAGE}", name)
+            raise DomainError("invalid", f"{name}: {_NUL_MESSAGE}", name)
     if (getattr(request.scope.get("route"), "body_field", None) is None
             or "json" not in request.headers.get("content-type", "")):
         return  # a route that reads its body itself (an upload) bounds and parses it itself
     body = await request.body()  # already read by FastAPI for the route's body model
     if b"\\u0000" in body and _JSON_NUL.search(body):  # the first test is a fast byte scan
-        raise APIError(422, "invalid", f"the JSON body: {_NUL_MESSAGE}")
+        raise DomainError("invalid", f"the JSON body: {_NUL_MESSAGE}")
 
 
 def _refuse_huge_ids(request: Request) -> None:
@@ -96,12 +96,11 @@ def _refuse_huge_ids(request: Request) -> None:
     for name in path:
         if _too_big(request.path_params.get(name)):
             noun = "step" if name == "index" else name.removesuffix("_id")
-            raise APIError(404, "not_found", f"{noun} {request.path_params[name]} not found",
-                           name)
+            raise DomainError("not_found", f"{noun} {request.path_params[name]} not found", name,
+                              status=404)
     for name in query:
         if _too_big(request.query_params.get(name)):
-            raise APIError(422, "invalid", f"{name}: must be between {-MAX_ID} and {MAX_ID}",
-                           name)
+            raise DomainError("invalid", f"{name}: must be between {-MAX_ID} and {MAX_ID}", name)
 
 
 async def check_request(request: Request) -> None:

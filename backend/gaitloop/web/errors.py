@@ -1,6 +1,9 @@
 """One error shape for every failure: ``{"error": {"code", "message", "field"}}``.
 
-No stack trace reaches a client; unexpected errors are logged server-side with a reference id.
+Every refusal a service or a dependency raises is a :class:`gaitloop.errors.DomainError`; one
+handler turns it into that answer with its status (and headers). Framework errors (unknown
+route, body validation) and database conflicts get the same shape here. No stack trace reaches
+a client; unexpected errors are logged server-side with a reference id.
 """
 
 from __future__ import annotations
@@ -14,22 +17,11 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from gaitloop.errors import DomainError
+
 log = logging.getLogger("gaitloop.api")
 
-__all__ = ["APIError", "error_body", "install_error_handlers"]
-
-
-class APIError(Exception):
-    """An error to report to the client with an HTTP status."""
-
-    def __init__(
-        self, status: int, code: str, message: str, field: str | None = None
-    ) -> None:
-        super().__init__(message)
-        self.status = status
-        self.code = code
-        self.message = message
-        self.field = field
+__all__ = ["error_body", "install_error_handlers"]
 
 
 def error_body(code: str, message: str, field: str | None = None) -> dict:
@@ -52,9 +44,10 @@ _STATUS_CODES = {
 
 
 def install_error_handlers(app: FastAPI) -> None:
-    @app.exception_handler(APIError)
-    async def _api_error(_req: Request, exc: APIError) -> JSONResponse:
-        return JSONResponse(error_body(exc.code, exc.message, exc.field), status_code=exc.status)
+    @app.exception_handler(DomainError)
+    async def _domain_error(_req: Request, exc: DomainError) -> JSONResponse:
+        return JSONResponse(error_body(exc.code, exc.message, exc.field), status_code=exc.status,
+                            headers=dict(exc.headers) if exc.headers else None)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(_req: Request, exc: StarletteHTTPException) -> JSONResponse:
