@@ -1,11 +1,39 @@
+// @ts-check
 // gaitloop browser UI: boot, sign-in state, role-based navigation and hash routing.
 
 import { api, describe, setUnauthorizedHandler } from "./api.js";
-import { clear, h, stateBlock } from "./dom.js";
+import { byId, clear, h, stateBlock } from "./dom.js";
 import { loadMeta } from "./meta.js";
-import { connectionBanner } from "./ui.js";
+import { connectionBanner, hooks } from "./ui.js";
 
-/** Views by route; each role sees only its own. */
+/** @import { Meta } from "./meta.js" */
+
+/**
+ * The signed-in user (GET /auth/me).
+ * @typedef {{ id: number, username: string, display_name?: string | null, role: string }} User
+ */
+
+/**
+ * What a view's mount(root, ctx, params) gets: the signed-in user, GET /meta, navigation.
+ * mount returns its unmount function (or null); params are the route's parts after the name.
+ * @typedef {object} ViewContext
+ * @property {User} me
+ * @property {Meta} meta
+ * @property {(hash: string) => void} navigate
+ */
+
+/**
+ * @typedef {object} Route
+ * @property {string} title
+ * @property {string[]} roles
+ * @property {() => Promise<{ mount: (root: HTMLElement, ctx: ViewContext, params: string[]) =>
+ *   Promise<(() => void) | null | undefined> }>} load
+ */
+
+/**
+ * Views by route; each role sees only its own.
+ * @type {Record<string, Route>}
+ */
 export const ROUTES = {
   collect: { title: "Data collection", roles: ["therapist"], load: () => import("./views/therapist.js") },
   trial: { title: "Live trial", roles: ["clinician"], load: () => import("./views/clinician.js") },
@@ -15,19 +43,25 @@ export const ROUTES = {
   users: { title: "Users", roles: ["admin"], load: () => import("./views/admin.js") },
 };
 
+/** @type {Record<string, string>} */
 const ROLE_NAMES = { therapist: "Therapist", clinician: "Clinician", researcher: "Researcher", admin: "Administrator" };
 
-const root = document.getElementById("app");
+const root = byId("app");
+/** @type {{ me: User | null, meta: Meta | null, navigate: (hash: string) => void }} */
 const ctx = { me: null, meta: null, navigate };
+/** @type {(() => void) | null} */
 let unmount = null;
+/** @type {string | null} */
 let mountedKey = null;
 
+/** @param {string} role */
 function routesFor(role) {
   return Object.entries(ROUTES)
     .filter(([, r]) => r.roles.includes(role))
     .map(([k]) => k);
 }
 
+/** @param {string} hash */
 export function navigate(hash) {
   if (location.hash === hash) route();
   else location.hash = hash;
@@ -52,15 +86,17 @@ function teardown() {
 }
 
 async function route() {
-  if (!ctx.me) return showSignIn();
-  const allowed = routesFor(ctx.me.role);
+  const { me, meta } = ctx;
+  if (!me) return showSignIn();
+  if (!meta) return; // boot() routes once /meta is loaded
+  const allowed = routesFor(me.role);
   let { name, params } = parseHash();
   if (!name) {
-    if (!allowed.length) return showNoViews();
+    if (!allowed.length) return showNoViews(me.role);
     history.replaceState(null, "", `#/${allowed[0]}`);
     ({ name, params } = parseHash());
   }
-  renderNav(name);
+  renderNav(me, name);
   const key = location.hash;
   if (key === mountedKey) return;
   teardown();
@@ -72,7 +108,8 @@ async function route() {
         "error",
         "This view is not available to you",
         def
-          ? `${def.title} is for ${def.roles.map((r) => ROLE_NAMES[r]).join(", ")}; you are signed in as ${ROLE_NAMES[ctx.me.role] || ctx.me.role}.`
+          ? `${def.title} is for ${def.roles.map((r) => ROLE_NAMES[r]).join(", ")}; ` +
+              `you are signed in as ${ROLE_NAMES[me.role] || me.role}.`
           : "There is no such page.",
         allowed.length ? h("a.button", { href: `#/${allowed[0]}` }, `Go to ${ROUTES[allowed[0]].title}`) : null,
       ),
@@ -86,7 +123,7 @@ async function route() {
     const mod = await def.load();
     if (mountedKey !== key) return;
     clear(root);
-    unmount = (await mod.mount(root, ctx, params)) || null;
+    unmount = (await mod.mount(root, { me, meta, navigate }, params)) || null;
   } catch (err) {
     console.error(err);
     clear(
@@ -111,9 +148,13 @@ async function route() {
   }
 }
 
-function renderNav(active) {
-  const nav = document.getElementById("nav");
-  const links = routesFor(ctx.me.role).map((name) =>
+/**
+ * @param {User} me
+ * @param {string} active  the route shown
+ */
+function renderNav(me, active) {
+  const nav = byId("nav");
+  const links = routesFor(me.role).map((name) =>
     h(
       "a.nav-link",
       {
@@ -124,17 +165,17 @@ function renderNav(active) {
     ),
   );
   clear(nav, links);
-  const who = document.getElementById("who");
   clear(
-    who,
-    h("span.who-name", { "data-testid": "who-name" }, ctx.me.display_name || ctx.me.username),
-    h("span.role-badge", { "data-testid": "who-role" }, ROLE_NAMES[ctx.me.role] || ctx.me.role),
+    byId("who"),
+    h("span.who-name", { "data-testid": "who-name" }, me.display_name || me.username),
+    h("span.role-badge", { "data-testid": "who-role" }, ROLE_NAMES[me.role] || me.role),
     h("button.ghost", { type: "button", onclick: signOut }, "Sign out"),
   );
 }
 
-function showNoViews() {
-  clear(root, stateBlock("empty", "No views for this role", `The role ${ctx.me.role} has no screens in the browser.`));
+/** @param {string} role */
+function showNoViews(role) {
+  clear(root, stateBlock("empty", "No views for this role", `The role ${role} has no screens in the browser.`));
 }
 
 async function signOut() {
@@ -152,8 +193,8 @@ async function signOut() {
 async function showSignIn(message = "") {
   teardown();
   document.title = "Sign in · gaitloop";
-  clear(document.getElementById("nav"));
-  clear(document.getElementById("who"));
+  clear(byId("nav"));
+  clear(byId("who"));
   const { mount } = await import("./views/signin.js");
   clear(root);
   mount(root, {
@@ -166,7 +207,7 @@ async function showSignIn(message = "") {
 }
 
 async function checkHealth() {
-  const el = document.getElementById("service-status");
+  const el = byId("service-status");
   try {
     const res = await fetch("/api/v1/health", { headers: { Accept: "application/json" } });
     const body = await res.json();
@@ -210,5 +251,5 @@ async function boot() {
   route();
 }
 
-window.gaitloop = { ctx };
+hooks.ctx = ctx;
 boot();

@@ -1,3 +1,4 @@
+// @ts-check
 // Live event streams (Server-Sent Events) that survive lost connections and reconnect storms.
 //
 // The stream is read with fetch() rather than EventSource: EventSource hides the status and
@@ -9,6 +10,12 @@
 // open. Each reconnect sends Last-Event-ID (the id of the last persisted event received), and the
 // server replays exactly the persisted events that were missed. Ephemeral events (measurements)
 // carry no id.
+//
+// A view that keeps a resource's state (the live trial) may rather start over than catch up:
+// with `resume: false` every connection — the first and each reconnect — sends no Last-Event-ID,
+// so the server begins it with a `state` event (the whole state, read together with the id of
+// the stream's last event) and then sends every newer event; resync() starts such a connection
+// at once. No state read apart from the stream, and no merging of the two.
 
 import { api } from "./api.js";
 
@@ -21,9 +28,12 @@ export const BACKOFF = { baseMs: 1000, capMs: 30000, minMs: 250 };
  * The wait before reconnect attempt `failures` (1, 2, …): Retry-After (seconds) when the server
  * sent one, plus up to a second of jitter; else "full jitter" over an exponentially growing
  * window, min(cap, base · 2^(failures−1)).
+ * @param {number} failures
+ * @param {string | null} [retryAfter]  the Retry-After header of a refused connection
+ * @param {() => number} [random]
  */
 export function reconnectDelay(failures, retryAfter = null, random = Math.random) {
-  const seconds = Number.parseFloat(retryAfter);
+  const seconds = Number.parseFloat(retryAfter ?? "");
   if (Number.isFinite(seconds) && seconds >= 0) {
     return Math.min(BACKOFF.capMs, seconds * 1000 + random() * 1000);
   }
@@ -36,15 +46,26 @@ export class LiveStream {
    * @param {string} path  API path of the stream, e.g. "/trials/4/events"
    * @param {string[]} kinds  event names to listen for
    * @param {(kind: string, data: any, id: string) => void} onEvent
-   * @param {(status: string) => void} onStatus
+   * @param {(status: string) => void} [onStatus]  one of CONNECTION's values, on every change
+   * @param {{ resume?: boolean }} [options]  resume (default true): reconnect with Last-Event-ID
+   *   and get the missed events; false: every connection starts with a fresh `state` event
    */
-  constructor(path, kinds, onEvent, onStatus = () => {}) {
-    Object.assign(this, { path, kinds: new Set(kinds), onEvent, onStatus });
+  constructor(path, kinds, onEvent, onStatus = () => {}, { resume = true } = {}) {
+    this.path = path;
+    this.kinds = new Set(kinds);
+    this.onEvent = onEvent;
+    this.onStatus = onStatus;
+    this.resume = resume;
+    /** @type {string | null} the id of the last persisted event received */
     this.lastId = null;
+    /** @type {AbortController | null} the current connection */
     this.abort = null;
+    /** @type {string | null} */
     this.status = null;
-    this.retry = null;
+    /** @type {number | undefined} */
+    this.retry = undefined;
     this.failures = 0;
+    this.wasLive = false;
     this.closed = false;
     this.onOffline = () => this.lose();
     this.onOnline = () => this.open();
@@ -53,30 +74,48 @@ export class LiveStream {
     this.open();
   }
 
+  /** @param {string} status */
   setStatus(status) {
     if (status === this.status) return;
     this.status = status;
     this.onStatus(status);
   }
 
-  /** Connect now (closing the current connection, if any). */
-  open() {
+  /**
+   * Connect now (closing the current connection, if any).
+   * @param {boolean} [quietly]  keep the reported status (a resync, not a lost connection)
+   */
+  open(quietly = false) {
     if (this.closed) return;
     clearTimeout(this.retry);
     this.abort?.abort();
     const abort = new AbortController();
     this.abort = abort;
-    this.setStatus(this.lastId === null ? CONNECTION.connecting : CONNECTION.lost);
+    if (!quietly) this.setStatus(this.wasLive ? CONNECTION.lost : CONNECTION.connecting);
     this.run(abort).then(
       (retryAfter) => this.ended(abort, retryAfter),
       () => this.ended(abort, null),
     );
   }
 
-  /** One connection: resolves when it ends, with the server's Retry-After if it refused. */
+  /**
+   * Start over from the server's state: a new connection without Last-Event-ID, which begins
+   * with a `state` event. Events of the connection it replaces are no longer delivered.
+   */
+  resync() {
+    this.lastId = null;
+    this.open(true);
+  }
+
+  /**
+   * One connection: resolves when it ends, with the server's Retry-After if it refused.
+   * @param {AbortController} abort
+   * @returns {Promise<string | null>}
+   */
   async run(abort) {
+    /** @type {Record<string, string>} */
     const headers = { Accept: "text/event-stream" };
-    if (this.lastId !== null) headers["Last-Event-ID"] = this.lastId;
+    if (this.resume && this.lastId !== null) headers["Last-Event-ID"] = this.lastId;
     const res = await fetch(api.url(this.path), {
       headers,
       credentials: "same-origin",
@@ -88,24 +127,31 @@ export class LiveStream {
       return res.headers.get("Retry-After");
     }
     this.failures = 0;
+    this.wasLive = true;
     this.setStatus(CONNECTION.live);
     await this.read(res.body, abort);
     return null;
   }
 
-  /** Parse the event stream (https://html.spec.whatwg.org/#event-stream-interpretation). */
+  /**
+   * Parse the event stream (https://html.spec.whatwg.org/#event-stream-interpretation).
+   * @param {ReadableStream<Uint8Array<ArrayBuffer>>} body
+   * @param {AbortController} abort
+   */
   async read(body, abort) {
     const reader = body.pipeThrough(new TextDecoderStream()).getReader();
     let buffer = "";
     let kind = "";
+    /** @type {string[]} */
     let data = [];
+    /** @type {string | null} */
     let id = null;
     for (;;) {
       const { value, done } = await reader.read();
       if (done || abort.signal.aborted) return;
       buffer += value;
       const lines = buffer.split("\n"); // the server ends lines with CRLF
-      buffer = lines.pop(); // an incomplete last line waits for more
+      buffer = lines.pop() ?? ""; // an incomplete last line waits for more
       for (const raw of lines) {
         const line = raw.endsWith("\r") ? raw.slice(0, -1) : raw;
         if (line === "") {
@@ -129,9 +175,14 @@ export class LiveStream {
     }
   }
 
+  /**
+   * @param {string} kind
+   * @param {string} text
+   * @param {AbortController} abort  the connection it came on (a replaced one's are dropped)
+   */
   dispatch(kind, text, abort) {
     if (abort !== this.abort) return;
-    let data = null;
+    let data;
     try {
       data = JSON.parse(text);
     } catch {
@@ -140,7 +191,11 @@ export class LiveStream {
     this.onEvent(kind, data, this.lastId ?? "");
   }
 
-  /** A connection ended (refused, failed or dropped): reconnect later, unless replaced or closed. */
+  /**
+   * A connection ended (refused, failed or dropped): reconnect later, unless replaced or closed.
+   * @param {AbortController} abort
+   * @param {string | null} retryAfter
+   */
   ended(abort, retryAfter) {
     if (abort !== this.abort || this.closed) return;
     this.abort = null;
@@ -148,6 +203,7 @@ export class LiveStream {
     this.scheduleReopen(retryAfter);
   }
 
+  /** @param {string | null} [retryAfter] */
   scheduleReopen(retryAfter = null) {
     clearTimeout(this.retry);
     this.failures += 1;

@@ -1,22 +1,43 @@
-// Four phase pads (HS, MS, TO, MSW) × ratings 1/2/3 with the paper's meanings (§IV-B).
+// @ts-check
+// The rating pads: one row per rated gait phase, one pad per rating, with the ratings' meanings
+// (paper §IV-B) — phases and ratings as GET /meta lists them (HS, MS, TO, MSW × 1/2/3).
 //
-// Keyboard: the keys mirror the pads' grid — HS 1 2 3, MS Q W E, TO A S D, MSW Z X C.
+// Keyboard: the keys mirror the pads' grid, one keyboard row per phase in order — HS 1 2 3,
+// MS Q W E, TO A S D, MSW Z X C.
 
 import { h, typingIn } from "../dom.js";
 
-export const PAD_KEYS = { HS: ["1", "2", "3"], MS: ["q", "w", "e"], TO: ["a", "s", "d"], MSW: ["z", "x", "c"] };
+/** @import { Meta } from "../meta.js" */
+
+/** @typedef {Record<string, number | undefined>} PadValues  phase code → rating */
+
+/** One keyboard row per phase, one key per rating (phases or ratings beyond it get no key). */
+const KEY_ROWS = ["123", "qwe", "asd", "zxc"];
 
 /**
- * @param meta  GET /meta (phases, ratings)
- * @param opts.onChange(values)  called with {HS: 1..3 | undefined, …} after every change
- * @param opts.idPrefix  prefix for element ids
- * @param opts.compact  hide the meanings under the numbers
- * @returns {{el, values, set(values), reset(), complete(), setDisabled(bool), keydown(event): boolean}}
+ * The shortcut keys: phase code → one key per rating, in /meta's order.
+ * @param {Meta} meta
+ * @returns {Record<string, string[]>}
+ */
+export function padKeys(meta) {
+  return Object.fromEntries(
+    meta.phases.map((p, i) => [p.code, [...(KEY_ROWS[i] || "")].slice(0, meta.ratings.length)]),
+  );
+}
+
+/**
+ * @param {Meta} meta  GET /meta (phases, ratings)
+ * @param {object} [options]
+ * @param {(values: PadValues) => void} [options.onChange]  called after every change
+ * @param {string} [options.idPrefix]  prefix for element ids
+ * @param {boolean} [options.compact]  hide the meanings under the numbers
  */
 export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compact = false } = {}) {
+  /** @type {PadValues} */
   const values = {};
+  /** @type {Record<string, HTMLButtonElement[]>} */
   const buttons = {};
-  const meaning = Object.fromEntries(meta.ratings.map((r) => [r.value, r.meaning]));
+  const keys = padKeys(meta);
   const rows = meta.phases.map((p) => {
     buttons[p.code] = meta.ratings.map((r, i) =>
       h(
@@ -33,8 +54,8 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
         h("span.sr-only", `${p.label} (${p.code}): `),
         h("span.pad-value", String(r.value)),
         h("span.sr-only", "—"),
-        h("span.pad-meaning", meaning[r.value]),
-        h("span.pad-key", { "aria-hidden": "true" }, `key ${PAD_KEYS[p.code][i].toUpperCase()}`),
+        h("span.pad-meaning", r.meaning),
+        keys[p.code][i] ? h("span.pad-key", { "aria-hidden": "true" }, `key ${keys[p.code][i].toUpperCase()}`) : null,
       ),
     );
     return h(
@@ -51,6 +72,10 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
       for (const b of list) b.setAttribute("aria-checked", String(values[code] === Number(b.dataset.value)));
     }
   }
+  /**
+   * @param {string} code
+   * @param {number} value
+   */
   function choose(code, value) {
     values[code] = value;
     paint();
@@ -58,7 +83,9 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
   }
   return {
     el,
+    /** the chosen ratings (live: read, do not keep) */
     values,
+    /** @param {PadValues | null | undefined} next */
     set(next) {
       for (const k of Object.keys(values)) delete values[k];
       Object.assign(values, next || {});
@@ -67,20 +94,25 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
     reset() {
       this.set({});
     },
+    /** Every phase rated. */
     complete() {
       return meta.phases.every((p) => values[p.code]);
     },
+    /** @param {boolean} disabled */
     setDisabled(disabled) {
       for (const list of Object.values(buttons)) for (const b of list) b.disabled = disabled;
     },
-    /** Handle a shortcut key; returns true when it was one. */
+    /**
+     * Handle a shortcut key; returns true when it was one.
+     * @param {KeyboardEvent} event
+     */
     keydown(event) {
       if (event.ctrlKey || event.metaKey || event.altKey || typingIn(event)) return false;
       const key = event.key.toLowerCase();
-      for (const [code, keys] of Object.entries(PAD_KEYS)) {
-        const i = keys.indexOf(key);
+      for (const [code, row] of Object.entries(keys)) {
+        const i = row.indexOf(key);
         if (i >= 0 && !buttons[code][i].disabled) {
-          choose(code, i + 1);
+          choose(code, meta.ratings[i].value);
           return true;
         }
       }
@@ -89,11 +121,15 @@ export function ratingPads(meta, { onChange = () => {}, idPrefix = "pad", compac
   };
 }
 
-export function padsHelp() {
+/**
+ * The line that names the pads' keys.
+ * @param {Meta} meta
+ */
+export function padsHelp(meta) {
   return h(
     "p.kbd-help",
     "Keys: ",
-    Object.entries(PAD_KEYS).map(([code, keys]) =>
+    Object.entries(padKeys(meta)).map(([code, keys]) =>
       h(
         "span",
         ` ${code} `,

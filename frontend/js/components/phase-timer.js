@@ -1,3 +1,4 @@
+// @ts-check
 // The set timer of data collection (paper Appendix): a transient countdown (~15 s) until the
 // walking is steady, then the rating window (~60 s); after it, the time over is shown.
 // lock(reason) switches it off for good (a finished session has nothing to time).
@@ -13,6 +14,17 @@
 
 import { h } from "../dom.js";
 
+/** @import { Meta } from "../meta.js" */
+
+/**
+ * A timed set: when the walk started (transientAt) and when the rating window opened (ratingAt,
+ * null until Skip transient), both epoch ms.
+ * @typedef {{ transientAt: number, ratingAt: number | null }} TimerRun
+ */
+
+/** @typedef {"idle" | "transient" | "rating" | "over"} TimerPhase */
+
+/** @type {Record<TimerPhase, string>} */
 const LABEL = {
   idle: "Ready: set the robot to the target settings, then start the set.",
   transient: "Transient — wait for steady walking",
@@ -31,9 +43,16 @@ function storedCues() {
 }
 
 // one AudioContext for the page, made on first use (browsers let it sound after a user gesture)
+/** @type {AudioContext | null} */
 let audio = null;
+/**
+ * @param {number} freq  Hz
+ * @param {number} seconds
+ * @param {number} [delay]  seconds from now
+ */
 function beep(freq, seconds, delay = 0) {
-  const Ctx = window.AudioContext || window.webkitAudioContext;
+  /** @type {typeof AudioContext | undefined} Safari before 14.1 names it webkitAudioContext */
+  const Ctx = window.AudioContext || /** @type {any} */ (window).webkitAudioContext;
   if (!Ctx) return;
   try {
     audio ||= new Ctx();
@@ -54,7 +73,10 @@ function beep(freq, seconds, delay = 0) {
   }
 }
 
-/** Start of the window: one high beep and one buzz; end: two lower beeps and two buzzes. */
+/**
+ * Start of the window: one high beep and one buzz; end: two lower beeps and two buzzes.
+ * @param {"start" | "end"} kind
+ */
 export function playCue(kind) {
   if (kind === "start") {
     beep(880, 0.18);
@@ -66,6 +88,12 @@ export function playCue(kind) {
   }
 }
 
+/**
+ * @param {Meta["timing"]} timing  from GET /meta
+ * @param {object} [handlers]
+ * @param {(phase: TimerPhase) => void} [handlers.onPhase]  on every change of phase
+ * @param {(run: TimerRun | null) => void} [handlers.onRun]  when a run starts, skips or is dropped
+ */
 export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}) {
   const num = h("span.big-num", { role: "timer", "aria-label": "Seconds left", "data-testid": "timer-seconds" }, "–");
   const label = h("span.timer-phase", { "aria-live": "polite", "data-testid": "timer-phase" }, LABEL.idle);
@@ -126,14 +154,21 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
     ),
   );
 
+  /** @type {TimerPhase} */
   let phase = "idle";
   let began = 0;
   let endsAt = 0;
+  /** @type {TimerRun | null} */
   let run = null;
-  let tick = null;
+  /** @type {number | undefined} */
+  let tick;
   let lockedBecause = "";
 
-  // where a run stands at `now`: the phase and the instants it began and ends
+  /**
+   * Where a run stands at `now`: the phase and the instants it began and ends.
+   * @param {number} now
+   * @returns {{ p: TimerPhase, from: number, to: number }}
+   */
   function derive(now) {
     if (!run) return { p: "idle", from: 0, to: 0 };
     const ratingAt = run.ratingAt ?? run.transientAt + timing.transient_s * 1000;
@@ -143,6 +178,10 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
     return { p: "over", from: end, to: end };
   }
 
+  /**
+   * @param {TimerPhase} p
+   * @param {boolean} live  a transition seen as it happens (cues sound), not a resumed state
+   */
   function enter(p, live) {
     const was = phase;
     phase = p;
@@ -195,7 +234,7 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
   function advance() {
     if (lockedBecause) return;
     const now = Date.now();
-    if (phase === "transient") run = { ...run, ratingAt: now };
+    if (phase === "transient" && run) run = { ...run, ratingAt: now };
     else run = { transientAt: now, ratingAt: null };
     onRun({ ...run });
     ticking();
@@ -204,7 +243,7 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
 
   function stop() {
     clearInterval(tick);
-    tick = null;
+    tick = undefined;
   }
 
   el.classList.add("timer-idle");
@@ -228,14 +267,21 @@ export function phaseTimer(timing, { onPhase = () => {}, onRun = () => {} } = {}
     },
     /** Stop ticking and keep the run (the view goes away; the set goes on). */
     stop,
-    /** Put a kept run back: the phase and the seconds left follow from its instants. */
+    /**
+     * Put a kept run back: the phase and the seconds left follow from its instants.
+     * @param {{ transientAt: number, ratingAt?: number | null } | null | undefined} kept
+     */
     resume(kept) {
       if (lockedBecause || !kept || !Number.isFinite(kept.transientAt)) return;
-      run = { transientAt: kept.transientAt, ratingAt: Number.isFinite(kept.ratingAt) ? kept.ratingAt : null };
+      const ratingAt = kept.ratingAt ?? NaN;
+      run = { transientAt: kept.transientAt, ratingAt: Number.isFinite(ratingAt) ? ratingAt : null };
       paint(false);
       ticking();
     },
-    /** Switch the timer off: Start set disabled, `reason` shown in place of the phase. */
+    /**
+     * Switch the timer off: Start set disabled, `reason` shown in place of the phase.
+     * @param {string} reason
+     */
     lock(reason) {
       lockedBecause = reason;
       this.reset();

@@ -1,7 +1,17 @@
+// @ts-check
 // Live joint-angle plot over the gait cycle (Canvas): hip and knee, left and right, against the
 // gait index (0–100 % of one stride) with the four rated phase windows shaded (paper Fig. 5).
 
 import { h, stateBlock } from "../dom.js";
+
+/** @import { Meta } from "../meta.js" */
+
+/**
+ * A `measurement` event of a live stream: parallel arrays of decimated samples (docs/api.md).
+ * @typedef {{ rate_hz?: number, gait_index?: number[], [channel: string]: unknown }} Measurement
+ */
+
+/** @typedef {{ g: number, [trace: string]: number | undefined }} Sample  g: the gait index */
 
 const TRACES = [
   { key: "hip_angle_left", label: "Hip left", color: "#0072b2", dash: [] },
@@ -14,9 +24,11 @@ const Y_MIN = -30;
 const Y_MAX = 80;
 
 /**
- * @param meta  GET /meta (phases with windows)
- * @param emptyText  what the empty state says before any signal arrives
- * @returns {{el, push(measurement), clear(), setEmpty(title, detail)}}
+ * @param {Meta} meta  GET /meta (phases with windows)
+ * @param {object} [texts]
+ * @param {string} [texts.title]  the canvas's accessible name starts with it
+ * @param {string} [texts.emptyTitle]  what the empty state says before any signal arrives
+ * @param {string} [texts.emptyDetail]
  */
 export function jointPlot(
   meta,
@@ -40,22 +52,27 @@ export function jointPlot(
   const el = h("div.plot", legend, empty, canvas, status);
   canvas.hidden = true;
 
+  /** @type {Sample[][]} the last cycles, the current one last */
   let cycles = [[]];
+  /** @type {number | null} */
   let lastG = null;
   let samples = 0;
   let pending = false;
 
+  /** @param {Measurement} m */
   function push(m) {
-    const n = m.gait_index?.length || 0;
+    const gait = m.gait_index || [];
+    const n = gait.length;
     for (let i = 0; i < n; i += 1) {
-      const g = m.gait_index[i];
+      const g = gait[i];
       if (lastG !== null && g < lastG - 40) {
         cycles.push([]);
         if (cycles.length > KEEP_CYCLES + 1) cycles.shift();
       }
       lastG = g;
+      /** @type {Sample} */
       const s = { g };
-      for (const t of TRACES) s[t.key] = m[t.key]?.[i];
+      for (const t of TRACES) s[t.key] = /** @type {number[] | undefined} */ (m[t.key])?.[i];
       cycles[cycles.length - 1].push(s);
     }
     samples += n;
@@ -79,6 +96,7 @@ export function jointPlot(
     canvas.width = Math.round(w * dpr);
     canvas.height = Math.round(hgt * dpr);
     const c = canvas.getContext("2d");
+    if (!c) return;
     c.setTransform(dpr, 0, 0, dpr, 0, 0);
     c.clearRect(0, 0, w, hgt);
     const pad = { l: 44, r: 24, t: 20, b: 26 };

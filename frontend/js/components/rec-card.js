@@ -1,3 +1,4 @@
+// @ts-check
 // The pushed recommendation: "Knee ROM 45° → 48° ▲ increase" (or "Stop: all four phases rated
 // 3"), predicted rewards per phase, ✓ / ✗ / ? with an optional reason, apply, apply a different
 // change, and the therapist's "physiological gait reached". A proposal the strategy's ensemble
@@ -9,14 +10,36 @@ import { arrow, fmtValue, specOf, stopReason } from "../meta.js";
 import { settingsEditor } from "./settings-editor.js";
 import { ANSWER } from "./timeline.js";
 
-// How sure the strategy is (Recommendation.confidence / .unsure; only strategies with an
-// ensemble, e.g. `forward`, send them): the share of ensemble members that chose the same.
+/** @import { Meta } from "../meta.js" */
+/** @import { Recommendation, Step, Trial } from "../trial.js" */
+
+/**
+ * An answer on its way to the server, by step index (the view keeps them).
+ * @typedef {Record<number, { answer: string, clientId: string, retrying: boolean }>} PendingAnswers
+ */
+
+/**
+ * What the card's controls do; each gets the step's index.
+ * @typedef {object} RecCardHandlers
+ * @property {(index: number, answer: string, reason: string) => void} onAnswer
+ * @property {(index: number) => void} onApply
+ * @property {(index: number, settings: Record<string, number>) => void} onApplyOther
+ * @property {() => void} onPhysiological
+ * @property {(index: number) => void} [onRecommendUnrated]
+ */
+
+/**
+ * How sure the strategy is (Recommendation.confidence / .unsure; only strategies with an
+ * ensemble, e.g. `forward`, send them): the share of ensemble members that chose the same.
+ * @param {Recommendation} rec
+ */
 function confidenceLine(rec) {
   if (rec.confidence === null || rec.confidence === undefined) return null;
   const pct = `${Math.round(Number(rec.confidence) * 100)} %`;
   const doubt = rec.stop
     ? `Unsure: only ${pct} of the ensemble agree to stop. Judge it yourself.`
-    : `A question, not a step: only ${pct} of the ensemble agree. Judge it yourself — apply it, answer ?, or apply a different change.`;
+    : `A question, not a step: only ${pct} of the ensemble agree. ` +
+      "Judge it yourself — apply it, answer ?, or apply a different change.";
   return rec.unsure
     ? h(
         "p.rec-confidence.rec-unsure",
@@ -31,7 +54,10 @@ function confidenceLine(rec) {
       );
 }
 
-// Whether the recommendation saw the current walk's ratings (strategies that read them).
+/**
+ * Whether the recommendation saw the current walk's ratings (strategies that read them).
+ * @param {Recommendation} rec
+ */
 function ratingsLine(rec) {
   if (rec.with_ratings !== false) return null;
   return h(
@@ -41,6 +67,10 @@ function ratingsLine(rec) {
   );
 }
 
+/**
+ * @param {Meta} meta
+ * @param {RecCardHandlers} handlers
+ */
 export function recCard(meta, handlers) {
   const title = h("h2", { id: "rec-title" }, "Recommendation");
   const body = h("div.rec-body", { "aria-live": "polite", "data-testid": "rec-body" });
@@ -51,7 +81,9 @@ export function recCard(meta, handlers) {
         type: "button",
         "aria-pressed": "false",
         dataset: { answer },
-        "aria-label": `${a.word === "agree" ? "Agree with" : a.word === "disagree" ? "Disagree with" : "Unsure about"} the recommendation`,
+        "aria-label":
+          (a.word === "agree" ? "Agree with" : a.word === "disagree" ? "Disagree with" : "Unsure about") +
+          " the recommendation",
         onclick: () => handlers.onAnswer(current.index, answer, reason.value.trim()),
       },
       h("span.sym", { "aria-hidden": "true" }, a.sym),
@@ -93,27 +125,25 @@ export function recCard(meta, handlers) {
     other,
   );
   const el = h("section.card.rec-card", { "aria-labelledby": "rec-title" }, title, body, controls);
+  /** @type {Step} */
   let current = { index: -1 };
   let unratedArmed = false;
-  let editor = null;
+  /** @type {Trial | null} */
   let trialRef = null;
 
   function toggleOther(open = other.hidden) {
     other.hidden = !open;
     otherBtn.setAttribute("aria-expanded", String(open));
-    if (!open) return;
-    editor = settingsEditor(meta, trialRef.current_settings, {
+    if (!open || !trialRef) return;
+    const go = h("button.primary", { type: "button", disabled: true }, "Apply these settings");
+    const editor = settingsEditor(meta, trialRef.current_settings, {
       bounds: trialRef.subject?.safety_bounds,
       idPrefix: "other",
       onChange: (c) => {
         go.disabled = !Object.keys(c).length;
       },
     });
-    const go = h(
-      "button.primary",
-      { type: "button", disabled: true, onclick: () => handlers.onApplyOther(current.index, editor.changed()) },
-      "Apply these settings",
-    );
+    go.addEventListener("click", () => handlers.onApplyOther(current.index, editor.changed()));
     other.replaceChildren(
       h("h3", "A different change"),
       h("p.small.muted", "Change one or more settings by device steps; only changed settings are sent."),
@@ -122,10 +152,17 @@ export function recCard(meta, handlers) {
     );
   }
 
-  // silentS: seconds since the last sample arrived while this step is being measured (null while
-  // samples flow), so an adapter that sends nothing does not look like a measurement in progress
+  /**
+   * Show the trial's current (last) step.
+   * @param {Trial} trial
+   * @param {PendingAnswers | null} [pending]
+   * @param {number | null} [silentS]  seconds since the last sample arrived while this step is
+   *   being measured (null while samples flow), so an adapter that sends nothing does not look
+   *   like a measurement in progress
+   */
   function update(trial, pending, silentS = null) {
     trialRef = trial;
+    /** @type {Step} */
     const step = trial.steps[trial.steps.length - 1] || { index: 0 };
     if (step.index !== current.index) {
       reason.value = "";
@@ -148,7 +185,9 @@ export function recCard(meta, handlers) {
         ? `Not sent yet: your ${ANSWER[p.answer].word} is kept and sent when the connection is back.`
         : "Sending…"
       : step.response
-        ? `Logged: ${ANSWER[step.response].sym} ${ANSWER[step.response].word}${step.response_by ? ` by ${step.response_by}` : ""}${step.response_reason ? ` — “${step.response_reason}”` : ""}`
+        ? `Logged: ${ANSWER[step.response]?.sym ?? ""} ${ANSWER[step.response]?.word ?? step.response}` +
+          (step.response_by ? ` by ${step.response_by}` : "") +
+          (step.response_reason ? ` — “${step.response_reason}”` : "")
         : "";
     controls.hidden = finished;
     physBtn.disabled = finished;
@@ -162,7 +201,8 @@ export function recCard(meta, handlers) {
         h("p.rec-done", `■ ${n} adaptation${n === 1 ? "" : "s"}`),
         h(
           "p",
-          `Therapist: physiological at step ${o.therapist_physiological_step ?? "–"} · algorithm stop at step ${o.algorithm_stop_step ?? "–"}`,
+          `Therapist: physiological at step ${o.therapist_physiological_step ?? "–"} · ` +
+            `algorithm stop at step ${o.algorithm_stop_step ?? "–"}`,
         ),
       );
       return;
@@ -188,7 +228,7 @@ export function recCard(meta, handlers) {
             }
             unratedArmed = false;
             ask.disabled = true;
-            handlers.onRecommendUnrated(step.index);
+            handlers.onRecommendUnrated?.(step.index);
           },
         },
         "Recommend without ratings…",
@@ -203,7 +243,8 @@ export function recCard(meta, handlers) {
             h("strong", "Measured. Waiting for this walk's ratings…"),
             h(
               "p.small.muted",
-              `The ${trial.strategy} strategy uses the therapist's ratings of the walk it recommends for, as it was tested. The recommendation appears as soon as the four phases are rated.`,
+              `The ${trial.strategy} strategy uses the therapist's ratings of the walk it recommends for, ` +
+                `as it was tested. The recommendation appears as soon as the ${meta.phases.length} phases are rated.`,
             ),
             h("p.small.muted", "No therapist rating? Ask without the ratings; the recommendation then says so."),
             ask,
@@ -228,8 +269,10 @@ export function recCard(meta, handlers) {
               h(
                 "p.small.muted",
                 trial.device === "virtual"
-                  ? "The virtual device has stopped sending. Reload the page; if it stays silent, finish this trial and start a new one."
-                  : "The robot adapter sends nothing to this trial. Check that the adapter runs, is connected and streams to this trial; the measurement starts with its first samples.",
+                  ? "The virtual device has stopped sending. Reload the page; if it stays silent, " +
+                      "finish this trial and start a new one."
+                  : "The robot adapter sends nothing to this trial. Check that the adapter runs, is connected " +
+                      "and streams to this trial; the measurement starts with its first samples.",
               ),
             ),
           ),
@@ -246,7 +289,8 @@ export function recCard(meta, handlers) {
             h("strong", "Measuring the gait at the current settings…"),
             h(
               "p.small.muted",
-              `${t.transient_s} s to steady walking, then ${t.trial_measure_s} s of measurement${factor}. The recommendation appears here by itself.`,
+              `${t.transient_s} s to steady walking, then ${t.trial_measure_s} s of measurement${factor}. ` +
+                "The recommendation appears here by itself.",
             ),
           ),
         ),
@@ -281,17 +325,18 @@ export function recCard(meta, handlers) {
       return;
     }
     const spec = specOf(meta, rec.setting);
+    const label = spec?.label ?? rec.setting; // a setting /meta does not list: its key
     const from = rec.from ?? rec.current?.[rec.setting];
     const to = rec.to ?? rec.proposed?.[rec.setting];
-    const up = rec.direction > 0;
+    const up = (rec.direction ?? 0) > 0;
     // the forward strategy may move 1–2 grid steps at once (BWS 2–3), docs/recommender.md
-    const steps = spec.step ? Math.max(1, Math.round(Math.abs(Number(to) - Number(from)) / spec.step)) : 1;
+    const steps = spec?.step ? Math.max(1, Math.round(Math.abs(Number(to) - Number(from)) / spec.step)) : 1;
     const applied = step.applied_settings !== null && step.applied_settings !== undefined;
     applyBtn.disabled = applied;
-    applyBtn.textContent = applied ? "Applied" : `Apply ${spec.label} ${fmtValue(spec, to)}`;
+    applyBtn.textContent = applied ? "Applied" : `Apply ${label} ${fmtValue(spec, to)}`;
     // clear() skips the null confidence line of strategies without an ensemble (the DOM's own
     // replaceChildren would print "null")
-    const text = `${spec.label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`;
+    const text = `${label} ${fmtValue(spec, from)} → ${fmtValue(spec, to)}`;
     clear(
       body,
       h(
@@ -301,7 +346,8 @@ export function recCard(meta, handlers) {
       ),
       h(
         "p.rec-dir",
-        `${arrow(rec.direction)} ${up ? "increase" : "decrease"} by ${steps === 1 ? "one step" : `${steps} steps`} (${spec.symbol}${up ? "↑" : "↓"})`,
+        `${arrow(rec.direction ?? 0)} ${up ? "increase" : "decrease"} ` +
+          `by ${steps === 1 ? "one step" : `${steps} steps`} (${spec?.symbol ?? rec.setting}${up ? "↑" : "↓"})`,
       ),
       confidenceLine(rec),
       ratingsLine(rec),

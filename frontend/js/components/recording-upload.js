@@ -1,15 +1,20 @@
+// @ts-check
 // Upload the robot's recording of a condition (CSV or JSON file, POST /conditions/{id}/recording):
 // the file, the transient left out of the features (s; 0 for a recording of the steady walk only)
 // and an optional saved channel map (GET /channel-maps). Errors name the file, row and column.
 
-import { ApiError, api, csrfToken, describe } from "../api.js";
+import { ApiError, api, describe } from "../api.js";
 import { h } from "../dom.js";
+
+/** @import { Meta } from "../meta.js" */
 
 let seq = 0;
 
 /**
- * recordingUpload(meta, { conditionId: () => number, onStored: (recording) => void })
- * Returns { el, reset() }.
+ * @param {Meta} meta
+ * @param {object} options
+ * @param {() => number} options.conditionId  the condition the recording is of, at upload time
+ * @param {(recording: any) => void} [options.onStored]  with the stored recording (the server's answer)
  */
 export function recordingUpload(meta, { conditionId, onStored = () => {} }) {
   const id = `rec-up-${++seq}`;
@@ -47,11 +52,12 @@ export function recordingUpload(meta, { conditionId, onStored = () => {} }) {
       /* no saved maps to offer: the upload works without one */
     });
 
+  /** @param {SubmitEvent} e */
   async function upload(e) {
     e.preventDefault();
     error.textContent = "";
     note.textContent = "";
-    const f = file.files[0];
+    const f = file.files?.[0];
     const seconds = Number(transient.value);
     if (!f) {
       error.textContent = "Choose the recording file (CSV or JSON).";
@@ -69,27 +75,11 @@ export function recordingUpload(meta, { conditionId, onStored = () => {} }) {
     send.disabled = true;
     note.textContent = `Uploading ${f.name}…`;
     try {
-      const res = await fetch(api.url(`/conditions/${conditionId()}/recording?${params}`), {
-        method: "POST",
-        credentials: "same-origin",
-        body: f,
-        headers: {
-          "Content-Type": json ? "application/json" : "text/csv",
-          Accept: "application/json",
-          "X-CSRF-Token": csrfToken(),
-        },
-      });
-      const data = await res.json().catch(() => null);
-      if (!res.ok) {
-        const err = data?.error || {};
-        throw new ApiError(
-          res.status,
-          err.code || `http_${res.status}`,
-          err.message || `The server answered ${res.status}`,
-          err.field || null,
-        );
-      }
-      note.textContent = `✓ Stored ${f.name}: ${data.duration_s.toFixed(1)} s at ${data.sample_rate} Hz, features after ${data.transient_s ?? seconds} s transient.`;
+      const path = `/conditions/${conditionId()}/recording?${params}`;
+      const data = await api.upload(path, f, json ? "application/json" : "text/csv");
+      note.textContent =
+        `✓ Stored ${f.name}: ${data.duration_s.toFixed(1)} s at ${data.sample_rate} Hz, ` +
+        `features after ${data.transient_s ?? seconds} s transient.`;
       onStored(data);
     } catch (err) {
       note.textContent = "";
@@ -110,7 +100,8 @@ export function recordingUpload(meta, { conditionId, onStored = () => {} }) {
     h(
       "p.small.muted",
       { id: `${id}-transient-help` },
-      `Seconds at the start left out of the features: ${transientDefault} s after a change of settings, 0 if the file holds only the steady walk.`,
+      `Seconds at the start left out of the features: ${transientDefault} s after a change of settings, ` +
+        "0 if the file holds only the steady walk.",
     ),
     h("label", { for: mapSel.id }, "Channel map (optional)"),
     mapSel,

@@ -1,8 +1,19 @@
+// @ts-check
 // The current settings with device range and step; the recommended setting is marked ◀.
 
 import { h } from "../dom.js";
 import { fmtRange, fmtValue } from "../meta.js";
 
+/** @import { Meta } from "../meta.js" */
+/** @import { Bounds } from "./settings-editor.js" */
+
+/**
+ * @param {Meta} meta
+ * @param {object} [options]
+ * @param {string} [options.caption]  the table's caption (for screen readers)
+ * @param {string} [options.valueHeading]
+ * @param {boolean} [options.compact]  without the range and step columns
+ */
 export function settingsTable(meta, { caption = "Current settings", valueHeading = "Now", compact = false } = {}) {
   const body = h("tbody");
   const fixed = h("p.small.muted");
@@ -27,7 +38,14 @@ export function settingsTable(meta, { caption = "Current settings", valueHeading
     fixed,
   );
 
-  /** values: {key: value}; marked: key of the recommended setting; compare: values to diff */
+  /**
+   * @param {Record<string, number> | null | undefined} values
+   * @param {object} [options]
+   * @param {string | null} [options.marked]  key of the recommended setting
+   * @param {Bounds | null} [options.bounds]  the subject's safety bounds (shown as the range)
+   * @param {Record<string, number> | null} [options.fixedValues]  values of the fixed settings
+   * @param {Record<string, number> | null} [options.compare]  values to diff (rows that differ are highlighted)
+   */
   function update(values, { marked = null, bounds = {}, fixedValues = null, compare = null } = {}) {
     body.replaceChildren(
       ...meta.settings.map((spec) => {

@@ -1,10 +1,11 @@
+// @ts-check
 // Researcher — "Import a study": a zip holding manifest.csv and the recordings it names
 // (docs/study-import.md) is uploaded to POST /study/imports after a confirmation (it changes what
 // other users see), imported by a job whose progress is followed over its SSE stream, then
 // summarised: what was imported, "already imported" (same manifest and files), or every problem
 // of a refused import by row and column. Earlier imports are listed, newest first.
 
-import { ApiError, api, csrfToken, describe } from "../api.js";
+import { ApiError, api, describe } from "../api.js";
 import { clear, field, h } from "../dom.js";
 import { fmtTime } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
@@ -34,7 +35,11 @@ export function outcome(imp) {
   switch (imp.status) {
     case "imported": {
       const reused = s.subjects_reused ? ` (${plural(s.subjects_reused, "existing subject")} reused)` : "";
-      return `Imported: ${plural(s.subjects_created ?? 0, "new subject")}${reused}, ${plural(s.sessions ?? 0, "session")}, ${plural(s.conditions ?? 0, "condition")}, ${plural(s.ratings ?? 0, "rating")}`;
+      return (
+        `Imported: ${plural(s.subjects_created ?? 0, "new subject")}${reused}, ` +
+        `${plural(s.sessions ?? 0, "session")}, ${plural(s.conditions ?? 0, "condition")}, ` +
+        plural(s.ratings ?? 0, "rating")
+      );
     }
     case "unchanged":
       return `Already imported${s.previous_import ? ` (import #${s.previous_import})` : ""}; nothing changed`;
@@ -72,30 +77,15 @@ function dataTable(testid, caption, head, rows) {
   );
 }
 
-/** POST the zip as the request body; the import (202) or an ApiError. */
-async function sendZip(file, raters) {
+/**
+ * POST the zip as the request body; the import (202) or an ApiError.
+ * @param {File} file
+ * @param {string} raters  "NAME=USERNAME,…" or ""
+ */
+function sendZip(file, raters) {
   const q = new URLSearchParams({ filename: file.name });
   if (raters) q.set("raters", raters);
-  let res;
-  try {
-    res = await fetch(api.url(`/study/imports?${q}`), {
-      method: "POST",
-      credentials: "same-origin",
-      body: file,
-      headers: { "Content-Type": "application/zip", Accept: "application/json", "X-CSRF-Token": csrfToken() },
-    });
-  } catch {
-    throw new ApiError(0, "network", "The server cannot be reached. Check the network connection.");
-  }
-  const data = await res.json().catch(() => null);
-  if (res.ok) return data;
-  const e = data?.error || {};
-  throw new ApiError(
-    res.status,
-    e.code || `http_${res.status}`,
-    e.message || `The server answered ${res.status}`,
-    e.field || null,
-  );
+  return api.upload(`/study/imports?${q}`, file, "application/zip");
 }
 
 /** The "Import a study" card; returns { el, close() } (close ends the job's stream). */
@@ -131,14 +121,13 @@ export function studyImport() {
     question,
     h("div.row", yes, no),
   );
-  const progress = jobProgress();
-  const meter = progress.el.querySelector('[role="progressbar"]');
-  meter.setAttribute("aria-label", "Import progress"); // the export's bar on this page is "Job progress"
-  meter.dataset.testid = "import-progress";
-  progress.el.querySelector('[data-testid="job-text"]').dataset.testid = "import-job-text";
+  // the export's bar on this page is "Job progress"
+  const progress = jobProgress({ label: "Import progress", testid: "import-progress", textTestid: "import-job-text" });
   const result = h("div.stack", { "aria-live": "polite", "data-testid": "import-result" });
   const list = h("div", { "data-testid": "import-list" });
+  /** @type {LiveStream | null} */
   let stream = null;
+  /** @type {File | null} */
   let chosen = null;
 
   const form = h(
@@ -156,12 +145,14 @@ export function studyImport() {
       field(
         "Study zip",
         file,
-        "manifest.csv (at the top or in one folder) and the recording files it names, or a data package exported by gaitloop with signal files.",
+        "manifest.csv (at the top or in one folder) and the recording files it names, " +
+          "or a data package exported by gaitloop with signal files.",
       ),
       field(
         "Raters who have accounts (optional)",
         raters,
-        "NAME=USERNAME, comma separated: a rater named in the manifest's rating columns who has an account here. Other raters must be pseudonymous codes (e.g. T1); they become rater codes nobody signs in as.",
+        "NAME=USERNAME, comma separated: a rater named in the manifest's rating columns who has an account " +
+          "here. Other raters must be pseudonymous codes (e.g. T1); they become rater codes nobody signs in as.",
       ),
     ),
     h("div.row", start),
@@ -173,7 +164,11 @@ export function studyImport() {
     h("h2", { id: "imp-title" }, "Import a study"),
     h(
       "p.small.muted",
-      "Bring a study collected elsewhere into the database: a zip holding manifest.csv (one row per condition: subject, session, settings, recording file, each rater's four ratings; columns in docs/study-import.md) and the recording files it names. All or nothing: every problem is listed by row and column and nothing is stored; the same zip again changes nothing. Command line: gaitloop import study --manifest manifest.csv.",
+      "Bring a study collected elsewhere into the database: a zip holding manifest.csv (one row per " +
+        "condition: subject, session, settings, recording file, each rater's four ratings; columns in " +
+        "docs/study-import.md) and the recording files it names. All or nothing: every problem is listed by " +
+        "row and column and nothing is stored; the same zip again changes nothing. " +
+        "Command line: gaitloop import study --manifest manifest.csv.",
     ),
     form,
     error,
@@ -184,6 +179,10 @@ export function studyImport() {
     list,
   );
 
+  /**
+   * @param {string} message
+   * @param {HTMLElement | null} [control]  the field at fault: marked invalid and focused
+   */
   function fail(message, control = null) {
     error.textContent = message;
     for (const c of [file, raters]) c.removeAttribute("aria-invalid");
@@ -195,7 +194,7 @@ export function studyImport() {
 
   function ask() {
     fail("");
-    const f = file.files[0];
+    const f = file.files?.[0];
     if (!f) return fail("Choose the study's zip file.", file);
     if (!/\.zip$/i.test(f.name))
       return fail(`${f.name} is not a .zip file; put manifest.csv and the recordings into a zip.`, file);
@@ -235,7 +234,10 @@ export function studyImport() {
     } catch (err) {
       note.textContent = "";
       start.disabled = false;
-      fail(`${f.name} was not imported: ${describe(err)}`, err.field === "raters" ? raters : null);
+      fail(
+        `${f.name} was not imported: ${describe(err)}`,
+        err instanceof ApiError && err.field === "raters" ? raters : null,
+      );
       return;
     }
     note.textContent = `Uploaded ${f.name}; import #${imp.id} is running.`;
@@ -251,7 +253,7 @@ export function studyImport() {
       (kind, job) => {
         progress.update(job);
         if (!DONE.has(job.status)) return;
-        stream.close();
+        stream?.close();
         connectionBanner("import", false);
         finished(imp.id);
       },
@@ -279,7 +281,10 @@ export function studyImport() {
     const refused = imp.status === "refused" || imp.status === "failed";
     if (refused) {
       fail(
-        `${line}. ${imp.status === "failed" ? "Try again; if it fails again, tell the study's administrator." : "Correct the manifest or the files and import again."}`,
+        `${line}. ` +
+          (imp.status === "failed"
+            ? "Try again; if it fails again, tell the study's administrator."
+            : "Correct the manifest or the files and import again."),
       );
     }
     // by row (problems of the whole file first); the server lists them by the check that found them

@@ -1,9 +1,18 @@
+// @ts-check
 // Register a subject: a pseudonymous code and body data (never a name), optionally the IPG.
 
 import { api, describe } from "../api.js";
 import { field, h } from "../dom.js";
 import { settingsEditor } from "./settings-editor.js";
 
+/** @import { Meta } from "../meta.js" */
+
+/**
+ * @param {Meta} meta
+ * @param {object} handlers
+ * @param {(subject: any) => void} handlers.onCreated  with the new subject (POST /subjects' answer)
+ * @param {() => void} [handlers.onCancel]  shows a Cancel button
+ */
 export function subjectForm(meta, { onCreated, onCancel }) {
   const error = h("p.form-error", { role: "alert" });
   const code = h("input", {
@@ -39,6 +48,7 @@ export function subjectForm(meta, { onCreated, onCancel }) {
         error.textContent = "";
         submit.disabled = true;
         try {
+          /** @type {Record<string, unknown>} */
           const body = {
             code: code.value.trim(),
             height_cm: Number(height.value),

@@ -1,18 +1,30 @@
+// @ts-check
 // The trial timeline as in the paper's Fig. 6: the sum of the four ratings (4–12) after each
 // number of adaptations; under each adaptation the applied change (s3↑) and the clinician's
 // ✓ / ✗ / ? on the recommendation; the therapist's "physiological" square and the algorithm's
 // stop diamond. Symbols and words carry the meaning; colour only repeats it.
 
 import { h, svg } from "../dom.js";
-import { fmtValue, specOf, stopReason } from "../meta.js";
+import { fmtValue, ratingsSumRange, specOf, stopReason } from "../meta.js";
 
+/** @import { Meta } from "../meta.js" */
+/** @import { Step, Trial } from "../trial.js" */
+
+/**
+ * The answers to a recommendation, with their symbol and colour.
+ * @type {Record<string, { sym: string, word: string, color: string }>}
+ */
 export const ANSWER = {
   agree: { sym: "✓", word: "agree", color: "#009e73" },
   disagree: { sym: "✗", word: "disagree", color: "#d55e00" },
   unsure: { sym: "?", word: "unsure", color: "#0072b2" },
 };
 
-/** "s3↑" per changed setting, and a readable sentence. */
+/**
+ * "s3↑" per changed setting, and a readable sentence.
+ * @param {Meta} meta
+ * @param {Step["applied_change"]} change
+ */
 export function changeLabel(meta, change) {
   const items = Object.entries(change?.changes || {}).map(([key, c]) => {
     const spec = specOf(meta, key);
@@ -29,27 +41,36 @@ const W = 960;
 const H = 270;
 const PAD = { l: 56, r: 20, t: 28, b: 86 };
 
+/** @param {Meta} meta */
 export function timeline(meta) {
   const el = h("div.timeline");
   const list = h("ol.sr-only", { "aria-label": "Timeline entries" });
+  // the sum of one walk's ratings: 4 (all phases rated 1) to 12 (all rated 3, physiological)
+  const [lo, hi] = ratingsSumRange(meta);
+  const gridStep = Math.max(1, Math.round((hi - lo) / 4));
 
+  /** @param {Trial | null | undefined} trial */
   function render(trial) {
     const steps = trial?.steps || [];
     const n = Math.max(6, steps.length);
+    /** @param {number} i */
     const x = (i) => PAD.l + 24 + (i / (n - 0.5)) * (W - PAD.l - PAD.r - 24);
-    const y = (v) => PAD.t + (1 - (v - 4) / 8) * (H - PAD.t - PAD.b);
+    /** @param {number} v */
+    const y = (v) => PAD.t + (1 - (v - lo) / (hi - lo || 1)) * (H - PAD.t - PAD.b);
     const baseY = H - PAD.b;
+    /** @type {SVGElement[]} */
     const parts = [];
+    /** @type {HTMLElement[]} */
     const entries = [];
-    for (let v = 4; v <= 12; v += 2) {
+    for (let v = lo; v <= hi; v += gridStep) {
       parts.push(
         svg("line", {
           x1: PAD.l,
           x2: W - PAD.r,
           y1: y(v),
           y2: y(v),
-          stroke: v === 12 ? "#009e73" : "#e3e5e8",
-          "stroke-dasharray": v === 12 ? "4 4" : null,
+          stroke: v === hi ? "#009e73" : "#e3e5e8",
+          "stroke-dasharray": v === hi ? "4 4" : null,
         }),
       );
       parts.push(
@@ -83,7 +104,7 @@ export function timeline(meta) {
     if (rated.length > 1) {
       parts.push(
         svg("polyline", {
-          points: rated.map((s) => `${x(s.index)},${y(s.ratings_sum)}`).join(" "),
+          points: rated.map((s) => `${x(s.index)},${y(Number(s.ratings_sum))}`).join(" "),
           fill: "none",
           stroke: "#1b1f24",
           "stroke-width": 2,
@@ -92,9 +113,10 @@ export function timeline(meta) {
     }
     for (const s of steps) {
       const hasSum = s.ratings_sum !== null && s.ratings_sum !== undefined;
-      const cy = hasSum ? y(s.ratings_sum) : baseY - 8;
+      const cy = hasSum ? y(Number(s.ratings_sum)) : baseY - 8;
       const bits = [
-        `after ${s.index} adaptation${s.index === 1 ? "" : "s"}: ${hasSum ? `sum of ratings ${s.ratings_sum}` : "not rated"}`,
+        `after ${s.index} adaptation${s.index === 1 ? "" : "s"}: ` +
+          (hasSum ? `sum of ratings ${s.ratings_sum}` : "not rated"),
       ];
       if (hasSum) {
         parts.push(
@@ -217,7 +239,12 @@ export function timeline(meta) {
       }),
       svg("text", { x: lx + 150, y: legendY, "font-size": 13 }, "therapist: physiological gait"),
       svg("polygon", {
-        points: `${lx + 348},${legendY - 13} ${lx + 356},${legendY - 5} ${lx + 348},${legendY + 3} ${lx + 340},${legendY - 5}`,
+        points: [
+          [lx + 348, legendY - 13],
+          [lx + 356, legendY - 5],
+          [lx + 348, legendY + 3],
+          [lx + 340, legendY - 5],
+        ].join(" "),
         fill: "#cc79a7",
         stroke: "#1b1f24",
       }),
@@ -225,7 +252,8 @@ export function timeline(meta) {
       svg("text", { x: lx + 480, y: legendY, "font-size": 13 }, "✓ ✗ ? answer · s3↑ change · * own change"),
     ];
     const summary = rated.length
-      ? `Trial timeline: ${rated.length} rated step${rated.length === 1 ? "" : "s"}, latest sum ${rated[rated.length - 1].ratings_sum} of 12.`
+      ? `Trial timeline: ${rated.length} rated step${rated.length === 1 ? "" : "s"}, ` +
+        `latest sum ${rated[rated.length - 1].ratings_sum} of ${hi}.`
       : "Trial timeline: no ratings yet.";
     const chart = svg(
       "svg",

@@ -1,3 +1,4 @@
+// @ts-check
 // Admin — users and roles (GET/POST/PATCH /api/v1/users).
 
 import { api, describe } from "../api.js";
@@ -5,8 +6,14 @@ import { clear, field, h, stateBlock } from "../dom.js";
 import { fmtTime } from "../meta.js";
 import { busy, confirmInline, toast } from "../ui.js";
 
+/** @import { ViewContext } from "../app.js" */
+
 const ROLES = ["therapist", "clinician", "researcher", "admin"];
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ */
 export async function mount(root, ctx) {
   const listBox = h("div", stateBlock("loading", "Loading users…"));
   const error = h("p.form-error", { role: "alert" });
@@ -134,7 +141,8 @@ export async function mount(root, ctx) {
                 onchange: (e) =>
                   confirmInline(
                     e.target.closest("td"),
-                    `Change ${u.username} from ${u.role} to ${e.target.value}? They get what a ${e.target.value} may see and do.`,
+                    `Change ${u.username} from ${u.role} to ${e.target.value}? ` +
+                      `They get what a ${e.target.value} may see and do.`,
                     "Change role",
                     () => patch(u, { role: e.target.value }, e.target),
                     () => {

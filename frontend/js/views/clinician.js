@@ -1,12 +1,14 @@
+// @ts-check
 // Clinician — live trial: start a trial, then follow it live (#/trial/<id>): settings,
 // the pushed recommendation with ✓ / ✗ / ?, apply, ratings after each adaptation, the Fig. 6
 // timeline, live joint angles and the place of the 3D view. No page reload at any point.
 
-import { api, describe, request, sendReliably } from "../api.js";
+import { ApiError, api, describe, request, sendReliably } from "../api.js";
 import { clear, field, h, stateBlock, uuid } from "../dom.js";
-import { fmtTime, liveStrategies } from "../meta.js";
+import { fmtTime, liveStrategies, ratingsSumRange, specOf } from "../meta.js";
 import { CONNECTION, LiveStream } from "../events.js";
-import { busy, connectionBanner, toast, toastError } from "../ui.js";
+import { applyEvent } from "../trial.js";
+import { busy, connectionBanner, hooks, toast, toastError } from "../ui.js";
 import { padsHelp, ratingPads } from "../components/pads.js";
 import { jointPlot } from "../components/plot.js";
 import { recCard } from "../components/rec-card.js";
@@ -15,6 +17,16 @@ import { settingsTable } from "../components/settings-table.js";
 import { subjectForm } from "../components/subject-form.js";
 import { timeline } from "../components/timeline.js";
 
+/** @import { ViewContext } from "../app.js" */
+/** @import { PadValues } from "../components/pads.js" */
+/** @import { PendingAnswers } from "../components/rec-card.js" */
+/** @import { Trial } from "../trial.js" */
+
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @param {string[]} params
+ */
 export async function mount(root, ctx, params) {
   if (params[0]) return mountTrial(root, ctx, Number(params[0]));
   return mountStart(root, ctx);
@@ -22,6 +34,11 @@ export async function mount(root, ctx, params) {
 
 // --- start a trial ------------------------------------------------------------------------------
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @returns {Promise<null>}
+ */
 async function mountStart(root, ctx) {
   const { meta } = ctx;
   const listBox = h("div", stateBlock("loading", "Loading trials…"));
@@ -99,7 +116,7 @@ async function mountStart(root, ctx) {
     subjects = await api.get("/subjects");
   } catch (err) {
     clear(formBox, stateBlock("error", "Subjects could not be loaded", describe(err)));
-    return;
+    return null;
   }
   renderForm();
 
@@ -161,15 +178,13 @@ async function mountStart(root, ctx) {
       current()?.physiological_settings
         ? "Starting values: the subject's IPG."
         : "Starting values: the middle of each device range (this subject's IPG is not recorded).";
-    const editorBox = h(
-      "div",
-      { hidden: true },
-      h("p.small.muted", { "data-testid": "start-values-note" }, startNote()),
-      editor.el,
-    );
+    const startValues = h("p.small.muted", { "data-testid": "start-values-note" }, startNote());
+    const editorBox = h("div", { hidden: true }, startValues, editor.el);
+    const scenarioField = field("Scenario", scenario);
+    const speedupField = field("Speed (virtual device)", speedup);
     const sync = () => {
       const own = mode.value === "settings";
-      scenario.closest(".field").hidden = own;
+      scenarioField.hidden = own;
       editorBox.hidden = !own;
       if (own) {
         rule.textContent =
@@ -178,9 +193,12 @@ async function mountStart(root, ctx) {
             : "Set the robot to these settings; its adapter sends the samples to the server.";
       }
       const sc = meta.scenarios.find((s) => s.number === Number(scenario.value));
-      if (!own && sc)
-        rule.textContent = `Scenario ${sc.number}: ${sc.title}. Therapists' heuristic (Table VI): ${sc.rule.map((r) => `${meta.settings.find((s) => s.key === r.setting)?.label} ${r.direction > 0 ? "↑" : "↓"}`).join(", ")}`;
-      speedup.closest(".field").hidden = device.value !== "virtual";
+      if (!own && sc) {
+        const heuristic = sc.rule.map((r) => `${specOf(meta, r.setting)?.label} ${r.direction > 0 ? "↑" : "↓"}`);
+        rule.textContent =
+          `Scenario ${sc.number}: ${sc.title}. ` + `Therapists' heuristic (Table VI): ${heuristic.join(", ")}`;
+      }
+      speedupField.hidden = device.value !== "virtual";
       if (device.value !== "virtual" && !own) {
         mode.value = "settings";
         sync();
@@ -188,8 +206,8 @@ async function mountStart(root, ctx) {
     };
     subject.addEventListener("change", () => {
       editor = settingsEditor(meta, current()?.physiological_settings || {}, { idPrefix: "init" });
-      editorBox.firstChild.textContent = startNote();
-      editorBox.replaceChildren(editorBox.firstChild, editor.el);
+      startValues.textContent = startNote();
+      editorBox.replaceChildren(startValues, editor.el);
     });
     for (const c of [mode, scenario, device]) c.addEventListener("change", sync);
     const error = h("p.form-error", { role: "alert" });
@@ -211,11 +229,13 @@ async function mountStart(root, ctx) {
             const trial = await api.post("/trials", body);
             ctx.navigate(`#/trial/${trial.id}`);
           } catch (err) {
+            const about = err instanceof ApiError ? err : null;
             error.textContent =
-              err.code === "no_active_model"
+              about?.code === "no_active_model"
                 ? "No active model: a researcher must train and activate one first."
-                : err.field === "strategy" && body.strategy === "forward"
-                  ? "The active model version has no forward model: choose another strategy, or ask a researcher for a version trained with it."
+                : about?.field === "strategy" && body.strategy
+                  ? `The active model version has no ${body.strategy} model: choose another strategy, ` +
+                    "or ask a researcher for a version trained with it."
                   : describe(err);
           } finally {
             go.disabled = false;
@@ -227,8 +247,8 @@ async function mountStart(root, ctx) {
         field("Subject", subject),
         field("Device", device),
         field("Start from", mode),
-        field("Scenario", scenario),
-        field("Speed (virtual device)", speedup),
+        scenarioField,
+        speedupField,
         field("Strategy", strategy),
       ),
       rule,
@@ -256,12 +276,20 @@ async function mountStart(root, ctx) {
     toast(`Subject ${s.code} registered`, "ok");
     renderForm(s.id);
   }
+  return null;
 }
 
 // --- a live trial -------------------------------------------------------------------------------
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @param {number} trialId
+ * @returns {Promise<(() => void) | null>}
+ */
 async function mountTrial(root, ctx, trialId) {
   const { meta } = ctx;
+  /** @type {Trial} the server's state of the trial: changed only by its stream (trial.js) */
   let trial;
   try {
     trial = await api.get(`/trials/${trialId}`);
@@ -276,10 +304,15 @@ async function mountTrial(root, ctx, trialId) {
     );
     return null;
   }
+  /** @type {PendingAnswers} answers on their way to the server */
   const pending = {};
+  /** @type {Record<number, PadValues>} the ratings saved from this page, by step */
   const ratedLocally = {};
+  let padsStep = -1; // the step the pads show
   let finishArmed = false;
   let saving = false; // ratings on their way: Save stays disabled
+  /** leaves with the view: the 3D view's focus guard */
+  const gone = new AbortController();
 
   const pill = h("span.pill", { "data-testid": "live-pill" });
   const finishBtn = h("button.danger", { type: "button", onclick: () => finish() }, "Finish trial");
@@ -323,7 +356,8 @@ async function mountTrial(root, ctx, trialId) {
     { id: "viewer-3d", "aria-label": "3D view", dataset: { trialId: String(trial.id) } },
     stateBlock("loading", "3D view", "Connecting to the 3D viewer…"),
   );
-  embedViewer(viewer, trial.id);
+  embedViewer(viewer, trial.id, gone.signal);
+  const [, bestSum] = ratingsSumRange(meta);
 
   root.append(
     bar,
@@ -344,7 +378,7 @@ async function mountTrial(root, ctx, trialId) {
           rateTitle,
           pads.el,
           h("div.row", saveRatings, rateNote),
-          padsHelp(),
+          padsHelp(meta),
         ),
       ),
     ),
@@ -366,13 +400,20 @@ async function mountTrial(root, ctx, trialId) {
     ),
   );
 
+  const currentStep = () => trial.steps[trial.steps.length - 1];
+
   function render() {
-    const step = trial.steps[trial.steps.length - 1];
+    const step = currentStep();
     const rec = step?.recommendation;
     const s = trial.subject || {};
-    barText.textContent = `subject ${s.code} · model v${trial.model?.version ?? "?"} · ${trial.scenario ? `scenario ${trial.scenario}` : "own settings"} · ${trial.device}${trial.device === "virtual" && trial.speedup !== 1 ? ` ×${trial.speedup}` : ""} · step ${step?.index ?? 0}`;
+    const speed = trial.device === "virtual" && trial.speedup !== 1 ? ` ×${trial.speedup}` : "";
+    barText.textContent =
+      `subject ${s.code} · model v${trial.model?.version ?? "?"} · ` +
+      `${trial.scenario ? `scenario ${trial.scenario}` : "own settings"} · ${trial.device}${speed} · ` +
+      `step ${step?.index ?? 0}`;
     const finished = trial.state !== "running";
     finishBtn.hidden = finished;
+    paintPill();
     settings.update(trial.current_settings, {
       marked: rec && !rec.stop && !finished ? rec.setting : null,
       bounds: s.safety_bounds,
@@ -384,13 +425,13 @@ async function mountTrial(root, ctx, trialId) {
     rateTitle.textContent = `Rate now — the gait at step ${idx}`;
     const saved = step?.ratings_sum !== null && step?.ratings_sum !== undefined;
     const savedText = saved
-      ? `Saved: sum ${step.ratings_sum} of 12${ratedLocally[idx] ? "" : " (by someone on this trial)"}.`
+      ? `Saved: sum ${step.ratings_sum} of ${bestSum}${ratedLocally[idx] ? "" : " (by someone on this trial)"}.`
       : "";
     rateNote.textContent = finished
       ? `${savedText} The trial is ${trial.state}; ratings are closed.`.trim()
       : savedText || "Rate each phase, then save.";
-    if (pads.step !== idx) {
-      pads.step = idx;
+    if (padsStep !== idx) {
+      padsStep = idx;
       pads.set(ratedLocally[idx] || {});
     }
     // a finished trial's outcome is fixed: no more ratings (as no more answers or changes)
@@ -398,15 +439,11 @@ async function mountTrial(root, ctx, trialId) {
     saveRatings.disabled = finished || saving || !pads.complete();
   }
 
-  function stepAt(i) {
-    return trial.steps.find((s) => s.index === i);
-  }
-
   // "No samples arriving" after this long without a sample while a step is being measured
   const NO_SAMPLES_S = meta.timing.no_samples_s;
   let lastSampleAt = Date.now();
   function silentFor() {
-    const step = trial.steps[trial.steps.length - 1];
+    const step = currentStep();
     if (trial.state !== "running" || !step || step.measured || step.recommendation) return null;
     const s = (Date.now() - lastSampleAt) / 1000;
     return s >= NO_SAMPLES_S ? s : null;
@@ -415,102 +452,93 @@ async function mountTrial(root, ctx, trialId) {
     if (silentFor() !== null) render();
   }, 5000);
 
+  const persisted = new Set(meta.event_kinds.filter((e) => e.persisted).map((e) => e.kind));
+
+  /**
+   * @param {string} kind
+   * @param {any} d
+   */
   function onEvent(kind, d) {
     if (kind === "measurement") {
       const wasSilent = silentFor() !== null;
       lastSampleAt = Date.now();
       if (wasSilent) render();
-      return plot.push(d);
+      plot.push(d);
+      return;
     }
-    if (kind === "settings_applied") lastSampleAt = Date.now(); // a new walk: its own grace time
-    if (kind === "state") {
-      trial = d;
-    } else if (kind === "measured") {
-      const s = stepAt(d.step);
-      if (s) s.measured = true;
-    } else if (kind === "recommendation" || kind === "stop") {
-      const s = stepAt(d.step);
-      if (s) Object.assign(s, { recommendation: d.recommendation, algorithm_stop: Boolean(d.recommendation?.stop) });
-    } else if (kind === "response_logged") {
-      const s = stepAt(d.step);
-      if (s) Object.assign(s, { response: d.answer, response_reason: d.reason, response_by: d.by });
-    } else if (kind === "settings_applied") {
-      const s = stepAt(d.step);
-      if (s)
-        Object.assign(s, { applied_settings: d.settings, applied_change: { source: d.source, changes: d.changes } });
-      if (!stepAt(d.next_step)) {
-        trial.steps.push({
-          index: d.next_step,
-          measured: false,
-          recommendation: null,
-          algorithm_stop: false,
-          response: null,
-          applied_settings: null,
-          applied_change: null,
-          ratings_sum: null,
-          therapist_physiological: false,
-        });
-      }
-      trial.current_settings = d.settings;
-    } else if (kind === "ratings_logged") {
-      const s = stepAt(d.step);
-      if (s) s.ratings_sum = d.sum;
-    } else if (kind === "physiological") {
-      const s = stepAt(d.step);
-      if (s) s.therapist_physiological = true;
-    } else if (kind === "trial_finished") {
-      Object.assign(trial, { state: d.state, outcome: d.outcome });
-    } else if (kind === "measurement_failed") {
+    if (kind === "measurement_failed") {
       toast(`Measurement at step ${d.step} was unusable (${d.reason}); measuring again.`, "error");
     } else if (kind === "recording_failed") {
       toast(
-        `The signals of step ${d.step} could not be stored (${d.reason}). Its recommendation stands; the study data has no recording for this step.`,
+        `The signals of step ${d.step} could not be stored (${d.reason}). Its recommendation stands; ` +
+          "the study data has no recording for this step.",
         "error",
       );
-      return undefined;
-    } else {
-      return undefined;
+    } else if (kind === "settings_applied") {
+      lastSampleAt = Date.now(); // a new walk: its own grace time
     }
-    return render();
+    if (kind === "state") {
+      trial = d; // the whole state, at the start of every connection
+    } else if (persisted.has(kind)) {
+      const next = applyEvent(trial, kind, d);
+      if (!next) {
+        // not a trivial update of what the view has (a step it lacks, a kind it does not know):
+        // the stream starts over with the server's state instead of a merge by hand
+        stream.resync();
+        return;
+      }
+      trial = next;
+    } else {
+      return; // an ephemeral kind without a place on this page
+    }
+    render();
   }
 
-  let wasLost = false;
-  function onStatus(status) {
+  /** @type {string | null} the stream's connection (CONNECTION) */
+  let link = null;
+  function paintPill() {
+    const status = link;
     const lost = status === CONNECTION.lost;
-    pill.className = `pill ${trial.state !== "running" ? "pill-finished" : lost ? "pill-lost" : "pill-live"}`;
-    pill.textContent =
-      trial.state !== "running"
-        ? trial.state
-        : lost
-          ? "reconnecting"
-          : status === CONNECTION.live
-            ? "live"
-            : "connecting";
+    const finished = trial.state !== "running";
+    pill.className = `pill ${finished ? "pill-finished" : lost ? "pill-lost" : "pill-live"}`;
+    pill.textContent = finished
+      ? trial.state
+      : lost
+        ? "reconnecting"
+        : status === CONNECTION.live
+          ? "live"
+          : "connecting";
+  }
+
+  /** @param {string} status */
+  function onStatus(status) {
+    link = status;
+    paintPill();
     connectionBanner(
       "trial",
-      lost,
+      status === CONNECTION.lost,
       "Connection lost — reconnecting… Your answers are kept and sent once the connection is back.",
     );
-    if (status === CONNECTION.live && wasLost) {
-      api.get(`/trials/${trialId}`).then(
-        (t) => {
-          trial = newest(t, trial);
-          render();
-        },
-        () => {},
-      );
-    }
-    wasLost = lost || (wasLost && status !== CONNECTION.live);
   }
 
+  // without resume: every connection, a reconnect too, starts with the trial's `state`
   const stream = new LiveStream(
     `/trials/${trialId}/events`,
     meta.event_kinds.map((e) => e.kind),
     onEvent,
     onStatus,
+    { resume: false },
   );
   render();
 
+  // The actions below change the trial on the server; what they changed comes back on the
+  // stream (the server's events), so none of them edits `trial` itself.
+
+  /**
+   * @param {number} index
+   * @param {string} ans
+   * @param {string} reason
+   */
   async function answer(index, ans, reason) {
     const p = pending[index];
     if (p && p.answer === ans) return;
@@ -531,9 +559,6 @@ async function mountTrial(root, ctx, trialId) {
           },
         },
       );
-      const s = stepAt(index);
-      if (s && pending[index]?.clientId === clientId)
-        Object.assign(s, { response: ans, response_reason: reason || null });
     } catch (err) {
       toastError(err, "Answer not logged");
     } finally {
@@ -542,19 +567,20 @@ async function mountTrial(root, ctx, trialId) {
     }
   }
 
+  /**
+   * @param {number} index
+   * @param {Record<string, number> | null} changed  other settings than the recommendation's
+   */
   async function apply(index, changed) {
-    const btn = document.getElementById("apply-rec");
+    const btn = /** @type {HTMLButtonElement} */ (document.getElementById("apply-rec"));
     await busy(
       btn,
       async () => {
         try {
-          trial = await api.post(`/trials/${trialId}/steps/${index}/apply`, changed ? { settings: changed } : {});
+          await api.post(`/trials/${trialId}/steps/${index}/apply`, changed ? { settings: changed } : {});
         } catch (err) {
-          if (err.code === "already_applied") {
-            trial = await api.get(`/trials/${trialId}`);
-          } else {
-            throw err;
-          }
+          // applied already (by someone else on this trial): the stream brings it
+          if (!(err instanceof ApiError && err.code === "already_applied")) throw err;
         }
         plot.clear();
         render();
@@ -565,8 +591,7 @@ async function mountTrial(root, ctx, trialId) {
   }
 
   async function rate() {
-    const step = trial.steps[trial.steps.length - 1];
-    const index = step.index;
+    const index = currentStep().index;
     const values = { ...pads.values };
     saveRatings.disabled = true;
     saving = true;
@@ -577,8 +602,6 @@ async function mountTrial(root, ctx, trialId) {
         },
       });
       ratedLocally[index] = values;
-      const s = stepAt(index);
-      if (s) s.ratings_sum = out.ratings_sum;
       toast(`Ratings saved (sum ${out.ratings_sum})`, "ok");
     } catch (err) {
       toastError(err, "Ratings not saved");
@@ -588,14 +611,17 @@ async function mountTrial(root, ctx, trialId) {
     }
   }
 
-  // The strategy waits for the walk's ratings; without a therapist the clinician may ask
-  // without them (audited; the recommendation then says so). The first answer wins.
+  /**
+   * The strategy waits for the walk's ratings; without a therapist the clinician may ask
+   * without them (audited; the recommendation then says so). The first answer wins.
+   * @param {number} index
+   */
   async function recommendUnrated(index) {
     try {
       await request("POST", `/trials/${trialId}/steps/${index}/recommend`);
       toast("Asked: the recommendation follows without this walk's ratings", "ok");
     } catch (err) {
-      if (err.code === "already_recommended") return;
+      if (err instanceof ApiError && err.code === "already_recommended") return;
       toastError(err, "Not asked");
     }
   }
@@ -603,9 +629,6 @@ async function mountTrial(root, ctx, trialId) {
   async function physiological() {
     try {
       await request("POST", `/trials/${trialId}/physiological`);
-      const s = trial.steps[trial.steps.length - 1];
-      s.therapist_physiological = true;
-      render();
       toast("Marked: physiological gait reached (therapist)", "ok");
     } catch (err) {
       toastError(err, "Not marked");
@@ -622,64 +645,24 @@ async function mountTrial(root, ctx, trialId) {
       }, 5000);
       return;
     }
-    await busy(
-      finishBtn,
-      async () => {
-        trial = await api.post(`/trials/${trialId}/finish`);
-        render();
-        onStatus(stream.status);
-      },
-      "Not finished",
-    );
+    await busy(finishBtn, () => api.post(`/trials/${trialId}/finish`), "Not finished");
   }
 
+  /** @param {KeyboardEvent} e */
   const onKey = (e) => {
     if (pads.keydown(e)) e.preventDefault();
     else if (e.key === "Enter" && !saveRatings.disabled && document.activeElement === document.body) rate();
   };
   document.addEventListener("keydown", onKey);
-  window.gaitloop.trialStream = stream;
+  hooks.trialStream = stream;
   return () => {
     stream.close();
+    gone.abort();
     clearInterval(silenceTimer);
     document.removeEventListener("keydown", onKey);
     connectionBanner("trial", false);
-    if (window.gaitloop.trialStream === stream) delete window.gaitloop.trialStream;
+    if (hooks.trialStream === stream) delete hooks.trialStream;
   };
-}
-
-/**
- * A trial fetched after a reconnect may be older than the events the stream delivered while the
- * request was under way (an answer logged just after the server read the trial): keep what cannot
- * go back — answers, ratings, the therapist's mark, applied settings, later steps, a finished state.
- */
-export function newest(fresh, known) {
-  const steps = fresh.steps.map((s) => {
-    const k = known.steps.find((x) => x.index === s.index);
-    if (!k) return s;
-    const out = { ...s };
-    if (!out.response && k.response)
-      Object.assign(out, { response: k.response, response_reason: k.response_reason, response_by: k.response_by });
-    if (
-      (out.ratings_sum === null || out.ratings_sum === undefined) &&
-      k.ratings_sum !== null &&
-      k.ratings_sum !== undefined
-    )
-      out.ratings_sum = k.ratings_sum;
-    if (!out.therapist_physiological && k.therapist_physiological) out.therapist_physiological = true;
-    if (!out.measured && k.measured) out.measured = true;
-    if (!out.recommendation && k.recommendation)
-      Object.assign(out, { recommendation: k.recommendation, algorithm_stop: k.algorithm_stop });
-    if (!out.applied_settings && k.applied_settings)
-      Object.assign(out, { applied_settings: k.applied_settings, applied_change: k.applied_change });
-    return out;
-  });
-  const later = known.steps.filter((k) => !steps.some((s) => s.index === k.index));
-  const merged = { ...fresh, steps: [...steps, ...later].sort((a, b) => a.index - b.index) };
-  if (later.length) merged.current_settings = known.current_settings;
-  if (fresh.state === "running" && known.state !== "running")
-    Object.assign(merged, { state: known.state, outcome: known.outcome });
-  return merged;
 }
 
 // --- 3D view (viser, on its own port; GET /trials/{id}/viewer says where) -------------------------
@@ -688,10 +671,13 @@ export function newest(fresh, known) {
  * The viewer's page may take the keyboard focus by itself once it loads; the rating pads' keys
  * would then go to the 3D view. Focus may enter the frame only by the user: the pointer over
  * it, or Tab. Otherwise it goes back to where it was.
+ * @param {HTMLIFrameElement} frame
+ * @param {AbortSignal} signal  removes the listeners (the view goes away)
  */
-function keepFocusFromFrame(frame) {
+function keepFocusFromFrame(frame, signal) {
   let pointerIn = false;
   let tabbed = false;
+  /** @type {HTMLElement | null} */
   let before = null;
   frame.addEventListener("pointerenter", () => {
     pointerIn = true;
@@ -704,24 +690,37 @@ function keepFocusFromFrame(frame) {
     (e) => {
       tabbed = e.key === "Tab";
     },
-    true,
+    { capture: true, signal },
   );
-  document.addEventListener("focusin", (e) => {
-    if (e.target !== frame) before = e.target;
-  });
-  window.addEventListener("blur", () => {
-    setTimeout(() => {
-      if (document.activeElement !== frame || pointerIn || tabbed || !frame.isConnected) return;
-      if (before && before.isConnected) before.focus({ preventScroll: true });
-      else {
-        frame.blur();
-        window.focus();
-      }
-    }, 0);
-  });
+  document.addEventListener(
+    "focusin",
+    (e) => {
+      if (e.target !== frame && e.target instanceof HTMLElement) before = e.target;
+    },
+    { signal },
+  );
+  window.addEventListener(
+    "blur",
+    () => {
+      setTimeout(() => {
+        if (document.activeElement !== frame || pointerIn || tabbed || !frame.isConnected) return;
+        if (before && before.isConnected) before.focus({ preventScroll: true });
+        else {
+          frame.blur();
+          window.focus();
+        }
+      }, 0);
+    },
+    { signal },
+  );
 }
 
-async function embedViewer(box, trialId) {
+/**
+ * @param {HTMLElement} box  where the viewer goes
+ * @param {number} trialId
+ * @param {AbortSignal} signal  the view goes away
+ */
+async function embedViewer(box, trialId, signal) {
   try {
     const info = await api.get(`/trials/${trialId}/viewer`);
     clear(box);
@@ -737,7 +736,7 @@ async function embedViewer(box, trialId) {
       loading: "lazy",
     });
     box.append(frame);
-    keepFocusFromFrame(frame);
+    keepFocusFromFrame(frame, signal);
   } catch (err) {
     clear(box);
     box.append(stateBlock("error", "3D view unavailable", describe(err)));

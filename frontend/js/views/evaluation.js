@@ -1,3 +1,4 @@
+// @ts-check
 // Researcher — evaluation Tables III–V (paper §V) for the active or a chosen model version's
 // training data: POST /study/evaluate starts a job; its progress streams over the job's SSE
 // (job_progress) into a progress bar, and the finished job's result fills the three tables.
@@ -7,6 +8,8 @@ import { clear, field, h, stateBlock } from "../dom.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
+
+/** @import { ViewContext } from "../app.js" */
 
 // rows of Tables III–V: the rated phases and the seven settings in /meta's order, then overall
 const phaseRows = (meta) => [...meta.phases.map((p) => [p.code, p.label]), ["overall", "Overall"]];
@@ -68,7 +71,9 @@ function results(box, result, meta) {
     h(
       "p.small",
       { "data-testid": "eval-summary" },
-      `Model v${result.model.version}: ${result.splits} random 80/20 splits (seed ${result.seed}) over ${result.n_rows} rating rows of ${result.n_conditions} conditions${result.seconds ? `, ${Number(result.seconds).toFixed(1)} s` : ""}.`,
+      `Model v${result.model.version}: ${result.splits} random 80/20 splits (seed ${result.seed}) ` +
+        `over ${result.n_rows} rating rows of ${result.n_conditions} conditions` +
+        `${result.seconds ? `, ${Number(result.seconds).toFixed(1)} s` : ""}.`,
     ),
   ];
   for (const [lv, t] of Object.entries(result.table3 || {})) {
@@ -101,6 +106,10 @@ function results(box, result, meta) {
   clear(box, parts);
 }
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ */
 export async function mount(root, ctx) {
   const modelSel = h("select", { id: "ev-model", name: "model_id" }, h("option", { value: "" }, "active model"));
   const splits = h("input", { id: "ev-splits", name: "splits", type: "number", min: 2, max: 1000, value: 20 });
@@ -126,6 +135,7 @@ export async function mount(root, ctx) {
       "Run the evaluation to fill Tables III–V. The paper used 500 splits; 20 give a first look in a minute or two.",
     ),
   );
+  /** @type {LiveStream | null} */
   let stream = null;
 
   function follow(job) {
@@ -137,7 +147,7 @@ export async function mount(root, ctx) {
       async (kind, d) => {
         progress.update(d);
         if (d.status === "succeeded" || d.status === "failed") {
-          stream.close();
+          stream?.close();
           connectionBanner("eval", false);
           if (d.status === "failed") {
             clear(box, stateBlock("error", "The evaluation failed", d.error || ""));
@@ -194,7 +204,10 @@ export async function mount(root, ctx) {
       h("h2", { id: "eval-title" }, "Evaluation (Tables III–V)"),
       h(
         "p.small.muted",
-        "Cross-validation (paper §V) on the training data of the chosen model version, with its hyperparameters: Table III reward-model classification Δr̄nm, Table IV steady-state error ē, Table V the algorithm's cases against each subject's physiological settings. Command line: gaitloop study evaluate --json.",
+        "Cross-validation (paper §V) on the training data of the chosen model version, with its " +
+          "hyperparameters: Table III reward-model classification Δr̄nm, Table IV steady-state error ē, " +
+          "Table V the algorithm's cases against each subject's physiological settings. " +
+          "Command line: gaitloop study evaluate --json.",
       ),
       form,
       box,

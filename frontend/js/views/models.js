@@ -1,3 +1,4 @@
+// @ts-check
 // Researcher — model versions: hyperparameters, metrics, training-data snapshot; retrain as a
 // job with a live progress bar (job SSE); activate the version new trials use.
 
@@ -8,23 +9,29 @@ import { LiveStream, CONNECTION } from "../events.js";
 import { busy, confirmInline, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
 
+/** @import { ViewContext } from "../app.js" */
+
+/**
+ * The training hyperparameters the form offers (empty: the server's default); `options` makes
+ * a choice of one.
+ * @type {{ key: string, label: string, help: string, options?: [string, string][] }[]}
+ */
 const HYPER = [
-  [
-    "levels",
-    "Rating levels S",
-    "3 = ratings 1/2/3; 2 = good/bad (binary)",
-    "select",
-    [
+  {
+    key: "levels",
+    label: "Rating levels S",
+    help: "3 = ratings 1/2/3; 2 = good/bad (binary)",
+    options: [
       ["", "default"],
       ["3", "3 levels"],
       ["2", "2 levels (binary)"],
     ],
-  ],
-  ["l1_quadratic", "λ1 (‖W‖₁)", "L1 weight on the quadratic reward term", "number"],
-  ["l1_linear", "λ2 (‖w‖₁)", "L1 weight on the linear reward term", "number"],
-  ["l1_steady", "λ3 (‖M‖₁)", "L1 weight of the steady-state model", "number"],
-  ["alpha", "α (gain)", "gain of the control law, eq. (6)", "number"],
-  ["beta", "β (stop)", "stopping threshold", "number"],
+  },
+  { key: "l1_quadratic", label: "λ1 (‖W‖₁)", help: "L1 weight on the quadratic reward term" },
+  { key: "l1_linear", label: "λ2 (‖w‖₁)", help: "L1 weight on the linear reward term" },
+  { key: "l1_steady", label: "λ3 (‖M‖₁)", help: "L1 weight of the steady-state model" },
+  { key: "alpha", label: "α (gain)", help: "gain of the control law, eq. (6)" },
+  { key: "beta", label: "β (stop)", help: "stopping threshold" },
 ];
 
 /** A value as short text: numbers rounded, lists and objects summarised. */
@@ -54,6 +61,10 @@ export function keyValues(obj, label) {
   );
 }
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ */
 export async function mount(root, ctx) {
   const listBox = h("div", stateBlock("loading", "Loading model versions…"));
   const detailBox = h(
@@ -61,19 +72,21 @@ export async function mount(root, ctx) {
     stateBlock("empty", "Select a version", "Its hyperparameters, metrics and training data appear here."),
   );
   const progress = jobProgress();
+  /** @type {LiveStream | null} */
   let stream = null;
+  /** @type {number | null} */
   let selected = null;
+  /** @type {any[]} */
   let models = [];
 
-  const fields = HYPER.map(([key, label, help, type, options]) => {
-    const input =
-      type === "select"
-        ? h(
-            "select",
-            { name: key, id: `hp-${key}` },
-            options.map(([v, t]) => h("option", { value: v }, t)),
-          )
-        : h("input", { name: key, id: `hp-${key}`, type: "number", min: 0, step: "any", placeholder: "default" });
+  const fields = HYPER.map(({ key, label, help, options }) => {
+    const input = options
+      ? h(
+          "select",
+          { name: key, id: `hp-${key}` },
+          options.map(([v, t]) => h("option", { value: v }, t)),
+        )
+      : h("input", { name: key, id: `hp-${key}`, type: "number", min: 0, step: "any", placeholder: "default" });
     return { key, input, el: field(label, input, help) };
   });
   // the strategies a live trial may run (from /meta), the default first and selected
@@ -208,7 +221,8 @@ export async function mount(root, ctx) {
                             // every clinician's new trials use the active version: ask first
                             confirmInline(
                               button.closest("td"),
-                              `Activate v${m.version}? Every new trial, of every clinician, uses it from now on; running trials keep theirs.`,
+                              `Activate v${m.version}? Every new trial, of every clinician, uses it from now on; ` +
+                                "running trials keep theirs.",
                               `Activate v${m.version} now`,
                               () => activate(button, m),
                             );
@@ -229,7 +243,9 @@ export async function mount(root, ctx) {
   /** The mean of the training accuracies over phases (or the first number found). */
   function keyMetric(metrics) {
     if (!metrics) return "–";
+    /** @type {number[]} */
     const acc = [];
+    /** @type {[string, number] | null} */
     let first = null;
     const walk = (o) => {
       for (const [k, v] of Object.entries(o || {})) {
@@ -255,7 +271,8 @@ export async function mount(root, ctx) {
         h("h3", `Version ${m.version} `, m.active ? h("span.badge.badge-active", "active") : null),
         h(
           "p.small.muted",
-          `${m.strategy} · created ${fmtTime(m.created_at)}${m.activated_at ? ` · activated ${fmtTime(m.activated_at)}` : ""}`,
+          `${m.strategy} · created ${fmtTime(m.created_at)}` +
+            (m.activated_at ? ` · activated ${fmtTime(m.activated_at)}` : ""),
         ),
         m.error ? h("p.form-error", m.error) : null,
         h(
@@ -303,7 +320,7 @@ export async function mount(root, ctx) {
         }
         progress.update(d);
         if (d.status === "succeeded" || d.status === "failed") {
-          stream.close();
+          stream?.close();
           connectionBanner("job", false);
           load();
         }

@@ -1,8 +1,13 @@
+// @ts-check
 // Sign-in: username and password; the server sets the session and CSRF cookies.
 
-import { api, describe } from "../api.js";
+import { ApiError, api, describe } from "../api.js";
 import { h } from "../dom.js";
 
+/**
+ * @param {HTMLElement} root
+ * @param {{ message?: string, onSignedIn: (user: import("../app.js").User) => void }} options
+ */
 export function mount(root, { message, onSignedIn }) {
   const error = h("p.form-error", { id: "signin-error", role: "alert" }, message || "");
   const user = h("input", {
@@ -32,7 +37,8 @@ export function mount(root, { message, onSignedIn }) {
           const out = await api.post("/auth/login", { username: user.value.trim(), password: pass.value });
           onSignedIn(out.user);
         } catch (err) {
-          error.textContent = err.status === 401 ? "Wrong username or password." : describe(err);
+          error.textContent =
+            err instanceof ApiError && err.status === 401 ? "Wrong username or password." : describe(err);
           pass.select();
         } finally {
           submit.disabled = false;

@@ -1,3 +1,4 @@
+// @ts-check
 // Researcher — study tables from the server (GET /study/table7, /study/agreement,
 // /study/interrater): Table VII per subject and overall for all trials and per strategy, the
 // ✓/✗/? answers per therapist and per setting, inter-rater agreement per phase; filters; replay
@@ -13,6 +14,8 @@ import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
 import { studyImport } from "../components/study-import.js";
+
+/** @import { ViewContext } from "../app.js" */
 
 const pct = (v) => (v === null || v === undefined ? "–" : `${Math.round(v)} %`);
 const num = (v, d = 1) => (v === null || v === undefined ? "–" : Number(v).toFixed(d));
@@ -93,6 +96,10 @@ export function filterQuery(values) {
   return q.toString();
 }
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ */
 export async function mount(root, ctx) {
   const from = h("input", { type: "date", id: "st-from", name: "date_from" });
   const to = h("input", { type: "date", id: "st-to", name: "date_to" });
@@ -124,6 +131,7 @@ export async function mount(root, ctx) {
   const exportError = h("p.form-error", { role: "alert", "data-testid": "export-error" });
   const exportReady = h("div", { "data-testid": "export-ready" });
   const exportList = h("div", { "data-testid": "export-list" });
+  /** @type {LiveStream | null} */
   let stream = null;
   const json = h("a.button", { "data-testid": "download-json", download: "gaitloop-study.json" }, "JSON");
   const report = h(
@@ -165,7 +173,10 @@ export async function mount(root, ctx) {
         h("h2", { id: "study-title" }, "Study: Table VII and agreement"),
         h(
           "p.small.muted",
-          "Computed by the server from the logged, finished trials (paper §VI): adaptations per trial until the therapist judged the gait physiological (APT), how often the sum of ratings improved or did not degrade after an adaptation, and the ✓ / ✗ / ? answers to the recommendations. Definitions: docs/research.md.",
+          "Computed by the server from the logged, finished trials (paper §VI): adaptations per trial until " +
+            "the therapist judged the gait physiological (APT), how often the sum of ratings improved or did not " +
+            "degrade after an adaptation, and the ✓ / ✗ / ? answers to the recommendations. " +
+            "Definitions: docs/research.md.",
         ),
         form,
         t7Box,
@@ -177,7 +188,10 @@ export async function mount(root, ctx) {
         h("div.row", zip, zipSignals, json, report),
         h(
           "p.small.muted",
-          "A Frictionless Data Package: tidy CSV tables with a schema (types, units, descriptions, code lists) for each; pseudonymous codes only. With signal files the package is prepared on the server (a minute or more for a large study): follow the progress here, then download it; it is kept for 7 days. Command line: gaitloop export --signals --out study.zip.",
+          "A Frictionless Data Package: tidy CSV tables with a schema (types, units, descriptions, code " +
+            "lists) for each; pseudonymous codes only. With signal files the package is prepared on the server " +
+            "(a minute or more for a large study): follow the progress here, then download it; it is kept for " +
+            "7 days. Command line: gaitloop export --signals --out study.zip.",
         ),
         exportProgress.el,
         exportError,
@@ -186,7 +200,8 @@ export async function mount(root, ctx) {
         h("h3", "Replay another model version"),
         h(
           "p.small.muted",
-          "What the chosen version would have recommended at each logged step, how often that is the recommendation made then, split by the therapists' answers to it.",
+          "What the chosen version would have recommended at each logged step, how often that is the " +
+            "recommendation made then, split by the therapists' answers to it.",
         ),
         h("div.row", field("Model", modelSel), replayBtn),
         replayBox,
@@ -216,7 +231,10 @@ export async function mount(root, ctx) {
   }
 
   function exportFacts(e) {
-    return `${mib(e.size_bytes)} · ${e.n_signals ?? 0} signal files · SHA-256 ${e.sha256.slice(0, 12)}… · kept until ${fmtTime(e.expires_at)}`;
+    return (
+      `${mib(e.size_bytes)} · ${e.n_signals ?? 0} signal files · SHA-256 ${e.sha256.slice(0, 12)}… · ` +
+      `kept until ${fmtTime(e.expires_at)}`
+    );
   }
 
   async function startExport() {
@@ -241,10 +259,12 @@ export async function mount(root, ctx) {
       async (kind, d) => {
         exportProgress.update(d);
         if (d.status !== "succeeded" && d.status !== "failed") return;
-        stream.close();
+        stream?.close();
         connectionBanner("export", false);
         if (d.status === "failed") {
-          exportError.textContent = `The export failed and nothing was stored. The server said: ${d.error || "no reason given"}. Try again; if it fails again, tell the study's administrator.`;
+          exportError.textContent =
+            `The export failed and nothing was stored. The server said: ${d.error || "no reason given"}. ` +
+            "Try again; if it fails again, tell the study's administrator.";
           return;
         }
         try {
@@ -328,7 +348,8 @@ export async function mount(root, ctx) {
       const parts = [
         h(
           "p.small",
-          `${t7.n_trials} finished trial${t7.n_trials === 1 ? "" : "s"}${t7.skipped ? ` (${t7.skipped} without ratings left out)` : ""}.`,
+          `${t7.n_trials} finished trial${t7.n_trials === 1 ? "" : "s"}` +
+            `${t7.skipped ? ` (${t7.skipped} without ratings left out)` : ""}.`,
         ),
         table("table-vii", T7_HEAD, t7Rows(t7.all, t7.bodies), {
           overallLast: true,
@@ -385,7 +406,9 @@ export async function mount(root, ctx) {
           irBox,
           h(
             "p.small.muted",
-            `${ir.n_conditions} conditions rated by ≥ 2 of ${ir.raters.join(", ")}; 95 % bootstrap intervals over conditions. κ: Cohen's weighted kappa (linear) per pair; α: Krippendorff's alpha (ordinal), all raters.`,
+            `${ir.n_conditions} conditions rated by ≥ 2 of ${ir.raters.join(", ")}; ` +
+              "95 % bootstrap intervals over conditions. κ: Cohen's weighted kappa (linear) per pair; " +
+              "α: Krippendorff's alpha (ordinal), all raters.",
           ),
           table("interrater", ["Phase", "Units", "Exact agreement", "Weighted κ", "α (ordinal)"], rows, {
             overallLast: true,
@@ -415,7 +438,8 @@ export async function mount(root, ctx) {
         h(
           "p",
           { "data-testid": "replay-summary" },
-          `Model v${r.model.version} (${r.strategy}) over ${r.n_steps} logged steps of ${r.n_trials} trials: same recommendation as logged in ${pct(r.same_pct)}; it would have said stop ${r.would_stop}×.`,
+          `Model v${r.model.version} (${r.strategy}) over ${r.n_steps} logged steps of ${r.n_trials} trials: ` +
+            `same recommendation as logged in ${pct(r.same_pct)}; it would have said stop ${r.would_stop}×.`,
         ),
         table("replay-table", ["Logged answer", "Steps", "Same", "Same %"], rows, {
           overallLast: true,

@@ -1,6 +1,8 @@
+// @ts-check
 // Therapist — data collection (paper Appendix, Table VIII; optional multi_deviation protocol): pick
-// or register a subject, start a session of 32 sets relative to the subject's IPG, and rate each set's four phases after the
-// transient. Routes: #/collect, #/collect/subject/<id>, #/collect/session/<id>.
+// or register a subject, start a session of 32 sets relative to the subject's IPG, and rate each
+// set's four phases after the transient. Routes: #/collect, #/collect/subject/<id>,
+// #/collect/session/<id>.
 
 import { api, describe, sendReliably } from "../api.js";
 import { clear, h, stateBlock, typingIn } from "../dom.js";
@@ -15,14 +17,50 @@ import { subjectForm } from "../components/subject-form.js";
 import { phaseTimer } from "../components/phase-timer.js";
 import { recordingUpload } from "../components/recording-upload.js";
 
+/** @import { ViewContext } from "../app.js" */
+
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @param {string[]} params
+ */
 export async function mount(root, ctx, params) {
   if (params[0] === "session" && params[1]) return mountSession(root, ctx, Number(params[1]));
   if (params[0] === "subject" && params[1]) return mountSubject(root, ctx, Number(params[1]));
   return mountSubjects(root, ctx);
 }
 
+/**
+ * The data-collection protocols, the default first: the server's names (GET /meta does not list
+ * them), what the UI calls them and what they do.
+ */
+const PROTOCOLS = [
+  {
+    name: "table8",
+    label: "Table VIII",
+    note: "The paper's protocol: one or two settings at a time, by fixed amounts.",
+  },
+  {
+    name: "multi_deviation",
+    label: "multi_deviation",
+    note:
+      "Optional: set 1 is the IPG; sets 2–32 each move 2–4 random settings by 1–3 device steps, inside the " +
+      "range and the safety bounds (drawn from the subject code, so the same plan every time). " +
+      "For training the forward recommender.",
+  },
+];
+
+/** @param {string} name  a protocol's name; an unknown one is shown by its name */
+const protocolOf = (name) => PROTOCOLS.find((p) => p.name === name) || { name, label: name, note: "" };
+
+/** @param {any} s  a subject */
 const bodyText = (s) => `${s.height_cm} cm · ${s.weight_kg} kg · ${s.age_years} y · ${s.sex}`;
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @returns {Promise<null>}
+ */
 async function mountSubjects(root, ctx) {
   const list = h("div", stateBlock("loading", "Loading subjects…"));
   const side = h("div");
@@ -51,11 +89,10 @@ async function mountSubjects(root, ctx) {
   showForm();
   try {
     const subjects = await api.get("/subjects");
-    if (!subjects.length)
-      return clear(
-        list,
-        stateBlock("empty", "No subjects yet", "Register the first subject with the form beside this list."),
-      );
+    if (!subjects.length) {
+      clear(list, stateBlock("empty", "No subjects yet", "Register the first subject with the form beside this list."));
+      return null;
+    }
     clear(
       list,
       h(
@@ -80,6 +117,12 @@ async function mountSubjects(root, ctx) {
   return null;
 }
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @param {number} subjectId
+ * @returns {Promise<null>}
+ */
 async function mountSubject(root, ctx, subjectId) {
   const { meta } = ctx;
   let subject;
@@ -111,20 +154,17 @@ async function mountSubject(root, ctx, subjectId) {
     placeholder: "e.g. strap sizes, cuff positions",
   });
   const error = h("p.form-error", { role: "alert" });
-  const PROTOCOLS = { table8: "Table VIII", multi_deviation: "multi_deviation" };
-  const start = h("button.primary.big", { type: "submit" }, "Start Table VIII session");
+  const start = h("button.primary.big", { type: "submit" }, `Start ${PROTOCOLS[0].label} session`);
   const protoNote = h("p.small.muted", { id: "protocol-note", "data-testid": "protocol-note" });
   const describeProto = () => {
-    start.textContent = `Start ${PROTOCOLS[protoSel.value]} session`;
-    protoNote.textContent =
-      protoSel.value === "multi_deviation"
-        ? "Optional: set 1 is the IPG; sets 2–32 each move 2–4 random settings by 1–3 device steps, inside the range and the safety bounds (drawn from the subject code, so the same plan every time). For training the forward recommender."
-        : "The paper's protocol: one or two settings at a time, by fixed amounts.";
+    const chosen = protocolOf(protoSel.value);
+    start.textContent = `Start ${chosen.label} session`;
+    protoNote.textContent = chosen.note;
   };
   const protoSel = h(
     "select",
     { id: "session-protocol", name: "protocol", "aria-describedby": "protocol-note", onchange: () => describeProto() },
-    Object.entries(PROTOCOLS).map(([value, label]) => h("option", { value, selected: value === "table8" }, label)),
+    PROTOCOLS.map((p, i) => h("option", { value: p.name, selected: i === 0 }, p.label)),
   );
   describeProto();
   const form = h(
@@ -154,7 +194,8 @@ async function mountSubject(root, ctx, subjectId) {
     h("h2", { id: "new-session-title" }, "New data-collection session"),
     h(
       "p.muted",
-      "The 32 sets of the protocol (Table VIII by default) are planned relative to the initial physiological gait (IPG): the settings at which you rated all four phases 3.",
+      "The 32 sets of the protocol (Table VIII by default) are planned relative to the initial physiological " +
+        "gait (IPG): the settings at which you rated all four phases 3.",
     ),
     h("label", { for: "session-protocol" }, "Protocol"),
     protoSel,
@@ -221,6 +262,12 @@ async function mountSubject(root, ctx, subjectId) {
   return null;
 }
 
+/**
+ * @param {HTMLElement} root
+ * @param {ViewContext} ctx
+ * @param {number} sessionId
+ * @returns {Promise<(() => void) | null>}
+ */
 async function mountSession(root, ctx, sessionId) {
   const { meta } = ctx;
   let session;
@@ -261,7 +308,7 @@ async function mountSession(root, ctx, sessionId) {
   const finishBtn = closed
     ? null
     : h("button", { type: "button", "aria-expanded": "false", onclick: () => askFinish() }, "Finish session…");
-  const barInfo = `subject ${subject.code} · ${session.protocol === "multi_deviation" ? "multi_deviation" : "Table VIII"}`;
+  const barInfo = `subject ${subject.code} · ${(session.protocol ? protocolOf(session.protocol) : PROTOCOLS[0]).label}`;
   const head = h(
     "div.trial-bar.collect-bar",
     h("span.title", `Session ${session.id}`),
@@ -282,7 +329,9 @@ async function mountSession(root, ctx, sessionId) {
   // The running set's timer is kept per session (which set, when it started, when the window
   // opened), so a reload resumes the countdown where it stands instead of starting it again.
   const timerKey = `gaitloop.setTimer.${sessionId}`;
-  let told = null; // the run last reported to the server
+  /** @type {string | null} the run last reported to the server */
+  let told = null;
+  /** @param {import("../components/phase-timer.js").TimerRun | null} run */
   const keepRun = (run) => {
     const conditionId = run ? protocol.sets.find((x) => x.set === selected).condition_id : null;
     try {
@@ -314,13 +363,15 @@ async function mountSession(root, ctx, sessionId) {
   const plot = jointPlot(meta, {
     emptyTitle: "No live signal yet",
     emptyDetail:
-      "Switch on the virtual patient to walk this set on the virtual Lokomat, or upload the robot's recording to the condition.",
+      "Switch on the virtual patient to walk this set on the virtual Lokomat, " +
+      "or upload the robot's recording to the condition.",
   });
   const recUpload = recordingUpload(meta, {
     conditionId: () => protocol.sets.find((x) => x.set === selected).condition_id,
     onStored: () => toast(`Recording of set ${selected} stored.`, "ok"),
   });
   // the virtual patient: walks the selected set, streams live angles, stores the recording
+  /** @type {LiveStream | null} */
   let walkStream = null;
   const walkNote = h("p.small", { "aria-live": "polite", "data-testid": "walk-note" });
   const walkSpeed = h(
@@ -339,7 +390,12 @@ async function mountSession(root, ctx, sessionId) {
   // The set list sticks too and leaves the bottom of its column free for the toasts.
   const grid = h(
     "div.collect-grid",
-    h("section.card.sets-card", { "aria-labelledby": "sets-title" }, h("h2", { id: "sets-title" }, "32 sets"), listEl),
+    h(
+      "section.card.sets-card",
+      { "aria-labelledby": "sets-title" },
+      h("h2", { id: "sets-title" }, `${protocol.total} sets`),
+      listEl,
+    ),
     h(
       "div.stack",
       h(
@@ -361,7 +417,7 @@ async function mountSession(root, ctx, sessionId) {
           saveLock,
           saveNote,
           h("p.small.muted", "Blinded: you see only your own ratings; other raters' ratings stay hidden."),
-          padsHelp(),
+          padsHelp(meta),
           h(
             "p.kbd-help",
             h("kbd", "Enter"),
@@ -411,7 +467,9 @@ async function mountSession(root, ctx, sessionId) {
         condition_id: set.condition_id,
         speedup: Number(walkSpeed.value),
       });
-      walkNote.textContent = `Virtual patient walking set ${set.set}; the recording is stored after ${meta.timing.transient_s} s transient + ${meta.timing.rating_window_s} s walk.`;
+      walkNote.textContent =
+        `Virtual patient walking set ${set.set}; the recording is stored after ` +
+        `${meta.timing.transient_s} s transient + ${meta.timing.rating_window_s} s walk.`;
     } catch (err) {
       walkNote.textContent = describe(err);
     }
@@ -488,7 +546,11 @@ async function mountSession(root, ctx, sessionId) {
     const notes = [];
     if (set.adjusted?.length)
       notes.push(
-        `Adjusted to the device grid, range or safety bounds: ${set.adjusted.map((a) => specOf(meta, a.key || a.setting)?.label || a.key || JSON.stringify(a)).join(", ")}.`,
+        "Adjusted to the device grid, range or safety bounds: " +
+          set.adjusted
+            .map((/** @type {any} */ a) => specOf(meta, a.key || a.setting)?.label || a.key || JSON.stringify(a))
+            .join(", ") +
+          ".",
       );
     if (set.no_change) notes.push("This set equals the IPG after adjustment.");
     setNote.textContent = notes.join(" ");
@@ -518,11 +580,15 @@ async function mountSession(root, ctx, sessionId) {
     Object.entries(pads.values).some(([k, v]) => v !== undefined && v !== null && savedValues[k] !== v);
 
   // Another set: ratings entered here but not saved are lost, so ask first (in place).
+  /**
+   * @param {number} n  the set
+   * @param {HTMLElement | null} [where]  where to ask about unsaved ratings (by the set's button)
+   */
   function select(n, where = null) {
     if (n !== selected && unsaved() && !closed) {
       const here = selected;
       confirmInline(
-        where || listEl.parentElement,
+        where || listEl.parentElement || listEl,
         `Your ratings of set ${here} are not saved. Leave them and go to set ${n}?`,
         `Go to set ${n} without saving`,
         () => {
@@ -576,7 +642,8 @@ async function mountSession(root, ctx, sessionId) {
     savedValues = { ...values };
     set.complete = true;
     set.phases_rated = meta.phases.map((p) => p.code);
-    saveNote.textContent = `✓ Saved set ${set.set}: HS ${values.HS} · MS ${values.MS} · TO ${values.TO} · MSW ${values.MSW}`;
+    const said = meta.phases.map((p) => `${p.code} ${values[p.code]}`);
+    saveNote.textContent = `✓ Saved set ${set.set}: ${said.join(" · ")}`;
     updateSave();
     nextBtn.disabled = false;
     nextBtn.focus();
@@ -604,8 +671,8 @@ async function mountSession(root, ctx, sessionId) {
     };
     const cancel = () => {
       finishPanel.hidden = true;
-      finishBtn.setAttribute("aria-expanded", "false");
-      finishBtn.focus();
+      finishBtn?.setAttribute("aria-expanded", "false");
+      finishBtn?.focus();
     };
     clear(
       finishPanel,
@@ -613,7 +680,8 @@ async function mountSession(root, ctx, sessionId) {
         "p",
         { "data-testid": "finish-summary" },
         open
-          ? `You have not rated ${open} of the ${total} sets. They stay unrated: a finished or aborted session takes no more ratings.`
+          ? `You have not rated ${open} of the ${total} sets. ` +
+              "They stay unrated: a finished or aborted session takes no more ratings."
           : `You rated all ${total} sets. A finished session takes no more ratings.`,
       ),
       // with sets unrated the safe choice comes first and is the primary one: finishing is final
@@ -631,14 +699,14 @@ async function mountSession(root, ctx, sessionId) {
           ),
     );
     finishPanel.hidden = false;
-    finishBtn.setAttribute("aria-expanded", "true");
-    finishPanel.querySelector("button").focus();
+    finishBtn?.setAttribute("aria-expanded", "true");
+    finishPanel.querySelector("button")?.focus();
   }
 
   function next() {
     const after = protocol.sets.find((s) => s.set > selected && !s.complete) || protocol.current;
     if (!after) {
-      toast("All 32 sets are rated. Thank you!", "ok");
+      toast(`All ${protocol.total} sets are rated. Thank you!`, "ok");
       return;
     }
     select(after.set);
@@ -666,6 +734,7 @@ async function mountSession(root, ctx, sessionId) {
   };
   document.addEventListener("keydown", onKey);
   // a set timed before a reload (or before leaving the page): back to that set, timer running
+  /** @type {{ condition_id: number, transientAt: number, ratingAt: number | null } | null} */
   let kept = null;
   try {
     kept = JSON.parse(localStorage.getItem(timerKey) || "null");
@@ -675,6 +744,7 @@ async function mountSession(root, ctx, sessionId) {
   const keptFor = (meta.timing.transient_s + meta.timing.rating_window_s) * 1000 + 30 * 60 * 1000;
   if (!kept) {
     // nothing kept in this browser: the server's timer of the set started last
+    /** @param {string | null | undefined} iso  a server time, in this tablet's clock */
     const local = (iso) => (iso ? Date.parse(iso) + protocol.clockOffset : null);
     const last = protocol.sets
       .filter((x) => x.started_at)
@@ -685,10 +755,14 @@ async function mountSession(root, ctx, sessionId) {
         meta.timing.rating_window_s * 1000;
     // only a set whose rating window is still open: a finished one is no timer to resume
     if (last && Date.now() < windowEnd)
-      kept = { condition_id: last.condition_id, transientAt: local(last.started_at), ratingAt: local(last.steady_at) };
+      kept = {
+        condition_id: last.condition_id,
+        transientAt: local(last.started_at) ?? NaN,
+        ratingAt: local(last.steady_at),
+      };
   }
-  const keptSet = kept && protocol.sets.find((x) => x.condition_id === kept.condition_id);
-  if (closed || !keptSet || !(Date.now() - kept.transientAt < keptFor)) {
+  const keptSet = kept ? protocol.sets.find((x) => x.condition_id === kept?.condition_id) : null;
+  if (closed || !kept || !keptSet || !(Date.now() - kept.transientAt < keptFor)) {
     kept = null;
     keepRun(null);
   } else {
