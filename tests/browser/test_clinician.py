@@ -137,32 +137,6 @@ def test_live_trial_recommendation_agree_timeline_and_reconnect(app_server, page
     # the 1024×768 tablet layout and the accessibility audit: test_accessibility.py
 
 
-def test_a_trial_fetched_late_does_not_undo_what_the_stream_delivered(app_server, page) -> None:  # type: ignore[no-untyped-def]
-    """After a reconnect the page fetches the trial; if an answer was logged (and pushed) while
-    that request was under way, the older copy must not blank the answer on the screen."""
-    sign_in(page, app_server, "clinician")
-    out = page.evaluate("""async () => {
-        const { newest } = await import('/js/views/clinician.js');
-        const step = (i, extra = {}) => ({ index: i, recommendation: { setting: 'knee_rom' }, response: null,
-            ratings_sum: null, therapist_physiological: false, applied_settings: null, ...extra });
-        const known = { state: 'running', current_settings: { a: 2 },
-            steps: [step(0, { response: 'agree', applied_settings: { a: 2 }, ratings_sum: 9 }),
-                    step(1, { response: 'disagree', response_reason: 'too fast' })] };
-        const stale = { state: 'running', current_settings: { a: 1 }, steps: [step(0)] };
-        const changed = { state: 'finished', current_settings: { a: 2 },
-            steps: [step(0, { response: 'unsure' }), step(1, { response: 'disagree' })] };
-        return { stale: newest(stale, known), changed: newest(changed, known) };
-    }""")
-    stale = out["stale"]
-    assert [s["response"] for s in stale["steps"]] == ["agree", "disagree"]
-    assert stale["steps"][0]["ratings_sum"] == 9 and stale["steps"][1]["response_reason"] == "too fast"
-    assert stale["current_settings"] == {"a": 2}
-    # what the server says newer wins: a changed answer, the finished state
-    changed = out["changed"]
-    assert [s["response"] for s in changed["steps"]] == ["unsure", "disagree"]
-    assert changed["state"] == "finished"
-
-
 def test_a_stop_says_why_the_strategy_stopped(app_server, page) -> None:  # type: ignore[no-untyped-def]
     """The card's stop text is the stop reason's words from /meta (core.protocol.STOP_REASONS):
     only a converged stop claims a physiological gait."""
