@@ -192,7 +192,11 @@ def begin_trial(session: Session, actor: Any, req: StartRequest,
     trial = start_trial(session, actor, req, initial)
     if engine is not None and trial.device == "virtual":
         trial_id = trial.id
-        on_commit(session, lambda: engine.start_virtual(trial_id))
+
+        def walk() -> None:
+            engine.start_virtual(trial_id)
+
+        on_commit(session, walk)
     return trial
 
 

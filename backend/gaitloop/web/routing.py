@@ -28,8 +28,17 @@ from fastapi.routing import APIRoute
 from sqlalchemy.orm import Session
 
 from gaitloop.web.deps import get_db
+from gaitloop.web.schemas import ErrorOut
 
-__all__ = ["TransactionRoute", "commit_in_route_thread"]
+__all__ = ["ERROR_RESPONSES", "TransactionRoute", "commit_in_route_thread"]
+
+#: the error answers every route documents (a route's own ``responses=`` entries come on top)
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    "4XX": {"model": ErrorOut, "description": "refused: the error's code, message and field; "
+                                              "nothing was changed"},
+    "5XX": {"model": ErrorOut, "description": "internal error (with a reference id), database "
+                                              "unavailable or disk full; nothing was changed"},
+}
 
 
 def _session_parameters(endpoint: Callable[..., Any]) -> list[str]:
@@ -59,7 +68,9 @@ def commit_in_route_thread(endpoint: Callable[..., Any]) -> Callable[..., Any]:
 
 
 class TransactionRoute(APIRoute):
-    """An :class:`~fastapi.routing.APIRoute` whose sync endpoint commits in its own thread."""
+    """An :class:`~fastapi.routing.APIRoute` whose sync endpoint commits in its own thread, and
+    which documents the one error shape (:data:`ERROR_RESPONSES`)."""
 
     def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
+        kwargs["responses"] = {**ERROR_RESPONSES, **(kwargs.get("responses") or {})}
         super().__init__(path, commit_in_route_thread(endpoint), **kwargs)

@@ -5,11 +5,12 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, Field, Strict
+from pydantic import AfterValidator, BaseModel, Field, Strict
 
 from gaitloop.core.protocol import LIVE_STRATEGIES
 
-__all__ = ["MAX_ID", "LiveStrategy", "RatingValue", "RowId", "UTCTime"]
+__all__ = ["MAX_ID", "ErrorDetailOut", "ErrorOut", "LiveStrategy", "RatingValue", "RowId",
+           "UTCTime"]
 
 #: the largest row id: ids are ``Integer`` columns, 32-bit on PostgreSQL (SQLite's are 64-bit);
 #: a larger id names no row, and a database would refuse to compare it (a 500 before)
@@ -32,3 +33,16 @@ def _utc(moment: datetime) -> datetime:
 
 
 UTCTime = Annotated[datetime, AfterValidator(_utc)]
+
+
+class ErrorDetailOut(BaseModel):
+    code: str = Field(description="machine-readable: invalid, not_found, conflict, csrf, … "
+                                  "(docs/api.md lists them)")
+    message: str = Field(description="for people; names the field, file, row or rule at fault")
+    field: str | None = Field(description="the body key, parameter, column or channel at fault")
+
+
+class ErrorOut(BaseModel):
+    """Every error answer (4xx and 5xx); nothing was changed."""
+
+    error: ErrorDetailOut

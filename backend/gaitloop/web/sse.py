@@ -198,7 +198,7 @@ def stream_responses(kinds: str) -> dict[int | str, dict[str, Any]]:
     """The ``responses=`` of a route answering with :func:`event_stream_response` (declare
     ``response_class=EventSourceResponse`` with it): the ``text/event-stream`` media type and
     the event kinds ``kinds`` (words) it sends after the ``state`` snapshot."""
-    return {200: {"description": f"Server-Sent Events: ``state`` on connect, then {kinds}; "
+    return {200: {"description": f"Server-Sent Events: `state` on connect, then {kinds}; "
                                  "reconnect with Last-Event-ID to replay what was missed",
                   "content": {"text/event-stream": {"schema": {"type": "string"}}}},
             503: {"description": "too many streams connecting at once; retry after "
