@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.accounts.users import create_user
 from gaitloop.api import create_app
 from gaitloop.config import AppSettings
+from tests.conftest import free_port
 
 PASSWORD = "correct-horse-battery"
 API = "/api/v1"
@@ -62,6 +63,7 @@ def api_app(
         database_url=migrated_engine.info_url,  # type: ignore[attr-defined]
         demo=True,
         data_dir=tmp_path / "data",
+        viewer_port=free_port(),  # the worker's own, not 8081 (another worker's, or `make run`'s)
     )
     app = create_app(settings)
     app.state.engine.dispose()

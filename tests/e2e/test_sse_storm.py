@@ -29,7 +29,7 @@ import httpx
 import pytest
 
 from gaitloop.accounts.dependencies import SESSION_COOKIE
-from tests.conftest import DEMO_PASSWORD, LiveServer, signed_in
+from tests.conftest import DEMO_PASSWORD, DEMO_SUBJECTS, LiveServer, backends, signed_in
 from tests.fresh_loop import run_async
 
 API = "/api/v1"
@@ -41,10 +41,10 @@ ALL_CONNECTED_WITHIN_S = 75.0  # the storm and every retry
 RESPONSIVE_S = 5.0  # a normal request during the storm
 
 
-@pytest.fixture
-def storm_server(blank_database_url: str, tmp_path: Path) -> Iterator[LiveServer]:
-    """A server on an empty database of each backend, with one seeded subject."""
-    server = LiveServer(tmp_path, database_url=blank_database_url, seed_subjects=1)
+@pytest.fixture(params=backends())
+def storm_server(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[LiveServer]:
+    """A server on a copy of the run's seeded demo database, of each backend."""
+    server = LiveServer(tmp_path, seed_subjects=DEMO_SUBJECTS, backend=request.param)
     try:
         yield server
     finally:

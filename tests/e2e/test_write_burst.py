@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import DEMO_PASSWORD, LiveServer
+from tests.conftest import DEMO_PASSWORD, DEMO_SUBJECTS, LiveServer
 from tests.fresh_loop import run_async
 
 API = "/api/v1"
@@ -28,7 +28,7 @@ BURST = 24
 
 @pytest.fixture(scope="module")
 def small_pool_server(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    server = LiveServer(tmp_path_factory.mktemp("burst"), seed_subjects=1,
+    server = LiveServer(tmp_path_factory.mktemp("burst"), seed_subjects=DEMO_SUBJECTS,
                         extra_env={"GAITLOOP_THREAD_POOL": "4"})
     try:
         yield server

@@ -21,26 +21,19 @@ import pytest
 import sqlalchemy as sa
 from sqlalchemy import text
 
-from gaitloop.db import make_engine
-from tests.conftest import LiveServer, signed_in
+from tests.conftest import DEMO_SUBJECTS, LiveServer, signed_in
 from tests.sse_client import FROM_START, collect_until
 
 API = "/api/v1"
 
 
 @pytest.fixture(scope="module")
-def cluster(
-    postgres_server_url: str, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[dict]:
-    url = postgres_server_url
-    reset = make_engine(url)
-    with reset.begin() as conn:
-        conn.execute(text("DROP SCHEMA public CASCADE"))
-        conn.execute(text("CREATE SCHEMA public"))
-    reset.dispose()
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     tmp = tmp_path_factory.mktemp("scale")
     env = {"GAITLOOP_JOB_QUEUE": "procrastinate"}
-    a = LiveServer(tmp / "a", extra_env=env, seed_subjects=2, database_url=url)
+    # A on a clone of the run's seeded demo database (PostgreSQL), B on the same database
+    a = LiveServer(tmp / "a", extra_env=env, seed_subjects=DEMO_SUBJECTS, backend="postgresql")
+    url = a.database_url
     b = LiveServer(tmp / "b", extra_env=env, database_url=url, prepare=False)
     worker_env = {**a.env}
     logs = [open(tmp / f"worker{i}.log", "w+") for i in range(2)]  # noqa: SIM115
