@@ -1,4 +1,8 @@
-"""Playwright driving Debian's Chromium (Playwright's own browser download cannot work here)."""
+"""Playwright driving Debian's Chromium (Playwright's own browser download cannot work here).
+
+Screenshots for the user guides go to a temporary folder of the run unless
+``GAITLOOP_SCREENSHOTS`` names a folder (``make screenshots`` points it at docs/images).
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,8 @@ from pathlib import Path
 import pytest
 
 CHROMIUM = os.environ.get("GAITLOOP_CHROMIUM", "/usr/bin/chromium")
-IMAGES = Path(__file__).resolve().parents[2] / "docs" / "images"
+SHOTS_ENV = "GAITLOOP_SCREENSHOTS"
+_images: list[Path] = []
 CHROMIUM_ARGS = [
     "--no-sandbox",
     "--disable-gpu",
@@ -20,6 +25,21 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _screenshot_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    chosen = os.environ.get(SHOTS_ENV)
+    _images.append(Path(chosen).resolve() if chosen else tmp_path_factory.mktemp("screenshots"))
+    yield
+    _images.clear()
+
+
+def images_dir() -> Path:
+    """Where screenshots for the guides go: ``GAITLOOP_SCREENSHOTS``, else the run's tmp dir."""
+    folder = _images[-1]
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 @pytest.fixture(scope="session")
@@ -50,9 +70,8 @@ def page(browser):  # type: ignore[no-untyped-def]
 
 
 def screenshot(page, name: str) -> Path:  # type: ignore[no-untyped-def]
-    """Save a screenshot for the user guides into docs/images/."""
-    IMAGES.mkdir(parents=True, exist_ok=True)
-    path = IMAGES / f"{name}.png"
+    """Save a screenshot for the user guides (into :func:`images_dir`)."""
+    path = images_dir() / f"{name}.png"
     # passing notifications would cover the view in the guides' pictures
     page.evaluate("document.querySelectorAll('#toasts > *').forEach((e) => e.remove())")
     page.screenshot(path=str(path), full_page=True)

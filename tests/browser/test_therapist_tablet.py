@@ -15,7 +15,7 @@ import pytest
 from playwright.sync_api import expect
 
 from tests.browser.a11y import DESKTOP, TABLET, audit_both_sizes
-from tests.browser.conftest import IMAGES, eventually, new_table8_session, query, sign_in
+from tests.browser.conftest import eventually, images_dir, new_table8_session, query, sign_in
 
 pytestmark = pytest.mark.browser
 
@@ -137,7 +137,7 @@ def test_tablet_timer_and_pads_in_one_view_reload_cues_and_toasts(app_server, pa
     page.evaluate("() => document.activeElement?.blur()")
     page.evaluate("document.querySelectorAll('#toasts > *').forEach((e) => e.remove())")
     # the viewport itself (not the full page): timer and pads in one tablet screen
-    page.screenshot(path=str(IMAGES / "therapist-rating-tablet.png"))
+    page.screenshot(path=str(images_dir() / "therapist-rating-tablet.png"))
 
     # the first rating: four pads and Save
     for name in (r"^Heel strike \(HS\): 3", r"^Mid-stance \(MS\): 2", r"^Toe off \(TO\): 3",

@@ -18,8 +18,10 @@ import pytest
 from gaitloop.runtime import events
 from gaitloop.viz.demo import DemoFeed, Walker
 from gaitloop.viz.viewer import TrialViewer, viewer_url
-from tests.browser.conftest import IMAGES
+from tests.browser.conftest import images_dir
 from tests.conftest import free_port
+
+pytestmark = pytest.mark.browser
 
 PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>clinician view</title>
 <style>body{{font-family:sans-serif;margin:0;background:#f4f5f7}}
@@ -119,13 +121,12 @@ def test_the_clinician_page_shows_the_embedded_viewer(browser, embedding_page, d
             " && /Recommendation: (\\S.* → \\S|stop)/.test(document.body.innerText)",
             timeout=30_000, polling=500)
         time.sleep(1.0)  # let the software renderer draw a few frames
-        IMAGES.mkdir(parents=True, exist_ok=True)
-        path = IMAGES / "viewer-embedded.png"
+        path = images_dir() / "viewer-embedded.png"
         page.screenshot(path=str(path))
         box = page.locator("#viewer-3d iframe").bounding_box()
         assert box is not None
         with Image.open(path) as im:  # the viewer alone, cut from the same capture
             im.crop((int(box["x"]), int(box["y"]), int(box["x"] + box["width"]),
-                     int(box["y"] + box["height"]))).save(IMAGES / "viewer-scene.png")
+                     int(box["y"] + box["height"]))).save(images_dir() / "viewer-scene.png")
     finally:
         context.close()
