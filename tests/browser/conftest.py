@@ -116,6 +116,26 @@ def app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
         server.stop()
 
 
+def after_key(page, key: str, selector: str) -> dict:  # type: ignore[no-untyped-def]
+    """Press ``key`` and return what the page showed once its own key handlers had run: the
+    event's ``key`` and ``prevented`` (``defaultPrevented``), and the ``text`` of ``selector``.
+
+    Read by a keydown listener on ``window``, which the event reaches after every listener on
+    the document and its elements; this waits for that listener to have run (a barrier), not for
+    a length of time, so "the key did nothing" is checked once the key was handled.
+    """
+    page.evaluate("""(selector) => {
+      window.__afterKey = null;
+      window.addEventListener("keydown", (e) => {
+        window.__afterKey = { key: e.key, prevented: e.defaultPrevented,
+                              text: document.querySelector(selector)?.textContent ?? null };
+      }, { once: true });
+    }""", selector)
+    page.keyboard.press(key)
+    page.wait_for_function("() => window.__afterKey !== null", timeout=10_000)
+    return page.evaluate("() => window.__afterKey")
+
+
 def rate_with_keys(page, keys: str) -> None:  # type: ignore[no-untyped-def]
     """Rate the live trial's current step with the keyboard pads (e.g. "2wdx") and save."""
     page.locator("body").click(position={"x": 5, "y": 300})

@@ -10,7 +10,7 @@ import re
 import pytest
 from playwright.sync_api import expect
 
-from tests.browser.conftest import eventually, new_table8_session, query, sign_in
+from tests.browser.conftest import after_key, eventually, new_table8_session, query, sign_in
 
 pytestmark = pytest.mark.browser
 
@@ -32,9 +32,11 @@ def test_save_is_locked_during_the_transient(app_server, page) -> None:  # type:
     expect(lock).to_be_visible()
     expect(lock).to_contain_text("Saving opens with the rating window")
     assert "rating window" in (save.get_attribute("title") or "")
-    page.keyboard.press("Enter")  # does not save either
-    page.wait_for_timeout(500)
-    expect(page.get_by_test_id("save-note")).not_to_contain_text("Saved")
+    # Enter does not save either: once the page's key handlers have run, saving has not begun
+    # (a save says "Saving…" before it sends anything) and the key was not taken as a save
+    seen = after_key(page, "Enter", '[data-testid="save-note"]')
+    assert not seen["prevented"] and "Sav" not in seen["text"], seen
+    expect(page.get_by_test_id("save-note")).not_to_contain_text("Sav")
 
     page.get_by_role("button", name="Skip transient").click()
     expect(page.get_by_test_id("timer-phase")).to_contain_text("Rating window")
@@ -64,8 +66,9 @@ def test_a_finished_session_has_no_set_timer(app_server, page) -> None:  # type:
     expect(phase).to_have_text("This session is finished: there are no sets left to time.")
     assert "finished" in (start.get_attribute("title") or "")
     page.locator("body").click()
-    page.keyboard.press("Space")  # the key does not start it either
-    page.wait_for_timeout(500)
+    # the key does not start it either (starting shows the transient at once)
+    seen = after_key(page, "Space", '[data-testid="timer-phase"]')
+    assert "Transient" not in seen["text"] and "finished" in seen["text"], seen
     expect(phase).not_to_contain_text("Transient")
     # another set: still off
     page.get_by_role("button", name=re.compile(r"^Set 2:")).click()

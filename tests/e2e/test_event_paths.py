@@ -10,9 +10,11 @@
 
 from __future__ import annotations
 
+import socket
 import sqlite3
 import threading
 import time
+from pathlib import Path
 
 import httpx
 import pytest
@@ -69,22 +71,61 @@ def test_reads_and_sample_chunks_do_not_wait_for_the_write_lock(server: LiveServ
         assert researcher.get(f"{API}/trials", timeout=quick).status_code == 200
         res = dev.post(f"{API}/devices/{tid}/samples", json=_chunk(), timeout=quick)
         assert res.status_code == 200 and res.json()["accepted"] == 100, res.text
-        # a write still waits for the lock (and gets it once released)
-        done: dict[str, int] = {}
-
-        def respond_later() -> None:
-            done["status"] = clin.post(f"{API}/trials/{tid}/physiological").status_code
-
-        writer = threading.Thread(target=respond_later)
-        writer.start()
-        time.sleep(0.5)
-        assert "status" not in done  # queued behind the held lock
+        # a write still waits for the lock (and gets it once released): sent while the lock is
+        # held, and the lock kept until the server has taken the whole request in; it cannot
+        # answer 200 before the release (its commit needs the lock), so a 200 after it is a
+        # write that waited rather than failed
+        writer = _raw_post(server, clin, f"{API}/trials/{tid}/physiological")
+        _until(lambda: _server_has_read(writer), "the server read the write request")
     finally:
         holder.execute("ROLLBACK")
         holder.close()
-    writer.join(10)
-    assert done["status"] == 200
+    assert _status(writer) == 200
     clin.post(f"{API}/trials/{tid}/finish")
+
+
+def _raw_post(server: LiveServer, client: httpx.Client, path: str) -> socket.socket:
+    """POST ``path`` with ``client``'s cookies and CSRF header on a socket of its own (so that
+    its connection can be told apart in /proc/net/tcp); the response is read by :func:`_status`."""
+    cookies = "; ".join(f"{k}={v}" for k, v in client.cookies.items())
+    sock = socket.create_connection(("127.0.0.1", server.port), timeout=40)
+    sock.sendall((f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n"
+                  f"Cookie: {cookies}\r\nX-CSRF-Token: {client.headers['X-CSRF-Token']}\r\n"
+                  "Content-Length: 0\r\nConnection: close\r\n\r\n").encode())
+    return sock
+
+
+def _server_has_read(sock: socket.socket) -> bool:
+    """Both ends of ``sock`` in /proc/net/tcp: nothing left unacknowledged on this side and
+    nothing left unread on the server's: the server process has read the request."""
+    def key(addr: tuple[str, int]) -> str:
+        return f"{socket.inet_aton(addr[0])[::-1].hex().upper()}:{addr[1]:04X}"
+
+    mine, theirs = key(sock.getsockname()), key(sock.getpeername())
+    queues = {}
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        fields = line.split()
+        tx, rx = (int(q, 16) for q in fields[4].split(":"))
+        queues[(fields[1], fields[2])] = (tx, rx)
+    sent, read = queues.get((mine, theirs)), queues.get((theirs, mine))
+    return sent is not None and read is not None and sent[0] == 0 and read[1] == 0
+
+
+def _status(sock: socket.socket) -> int:
+    with sock:
+        head = b""
+        while b"\r\n" not in head:
+            chunk = sock.recv(4096)
+            assert chunk, f"connection closed before a status line: {head!r}"
+            head += chunk
+    return int(head.split(b" ", 2)[1])
+
+
+def _until(check, what: str, timeout_s: float = 10.0) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
+        time.sleep(0.01)
 
 
 def test_export_still_commits_its_audit_entry(server: LiveServer) -> None:
