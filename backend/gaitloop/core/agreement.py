@@ -332,8 +332,11 @@ def summary(
     pairs = []
     for p_i, p in enumerate(pairwise_kappas(a, names, weights, categories)):
         i, j = names.index(p["raters"][0]), names.index(p["raters"][1])
-        p["kappa_ci"] = ci(lambda c, i=i, j=j: kappa_resampled(a[i], a[j], c, categories,
-                                                               weights), 10 + p_i)
+
+        def kappa(c: np.ndarray, i: int = i, j: int = j) -> np.ndarray:
+            return kappa_resampled(a[i], a[j], c, categories, weights)
+
+        p["kappa_ci"] = ci(kappa, 10 + p_i)
         p["exact"] = _clean(p["exact"])
         p["kappa"] = _clean(p["kappa"])
         pairs.append(p)

@@ -271,7 +271,7 @@ def _max_step(lam_l: np.ndarray, lam_s: np.ndarray, dl1: np.ndarray, dl2: np.nda
 def _shift_into_cone(vl: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """CVXOPT's initial point: v + (1 + α) e when v is not in the interior (α = −min eig)."""
     alpha = max(-vl.min(initial=np.inf), -np.linalg.eigvalsh(V)[0])
-    if alpha >= -1e-8 * max(np.linalg.norm(vl), np.linalg.norm(V), 1.0):
+    if alpha >= -1e-8 * max(float(np.linalg.norm(vl)), float(np.linalg.norm(V)), 1.0):
         vl = vl + (1.0 + alpha)
         V = V + (1.0 + alpha) * np.eye(V.shape[0])
     return vl, V

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -97,7 +98,8 @@ class Recording:
 
     sample_rate: float
     channels: Mapping[str, np.ndarray]
-    time: np.ndarray = field(default=None)  # type: ignore[assignment]
+    # None (the default): taken from a "time" channel, else derived from the sample rate
+    time: np.ndarray = field(default=cast(np.ndarray, None))
 
     def __post_init__(self) -> None:
         chans = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in self.channels.items()}

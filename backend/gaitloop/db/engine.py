@@ -8,8 +8,9 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -64,7 +65,7 @@ def make_engine(url: str, **kwargs: object) -> Engine:
         engine = create_engine(u, connect_args=connect_args, **kwargs)
 
         @event.listens_for(engine, "connect")
-        def _on_connect(dbapi_conn, _record):  # type: ignore[no-untyped-def]
+        def _on_connect(dbapi_conn: Any, _record: Any) -> None:
             dbapi_conn.isolation_level = None  # let SQLAlchemy emit BEGIN itself
             cur = dbapi_conn.cursor()
             if path is not None:
@@ -76,7 +77,7 @@ def make_engine(url: str, **kwargs: object) -> Engine:
         writers = _WriterQueue()
 
         @event.listens_for(engine, "begin")
-        def _on_begin(conn):  # type: ignore[no-untyped-def]
+        def _on_begin(conn: Connection) -> None:
             options = conn.get_execution_options()
             ro = bool(options.get(READ_ONLY_OPTION))
             if conn.info.get(READ_ONLY_OPTION, False) != ro:  # per pooled connection
@@ -92,18 +93,18 @@ def make_engine(url: str, **kwargs: object) -> Engine:
 
         @event.listens_for(engine, "commit")
         @event.listens_for(engine, "rollback")
-        def _on_end(conn):  # type: ignore[no-untyped-def]
+        def _on_end(conn: Connection) -> None:
             # just before the DBAPI commit/rollback: a waiter may meet SQLite's lock for the
             # moment the commit takes (a 1 ms sleep), but after-commit hooks that write (e.g.
             # starting a virtual device) never wait on their own transaction's turn
             writers.leave(conn.info)
 
         @event.listens_for(engine, "checkin")
-        def _on_checkin(_dbapi_conn, record):  # type: ignore[no-untyped-def]
+        def _on_checkin(_dbapi_conn: Any, record: Any) -> None:
             writers.leave(record.info)  # the transaction has ended (committed or rolled back)
 
         @event.listens_for(engine, "invalidate")
-        def _on_invalidate(_dbapi_conn, record, _exc):  # type: ignore[no-untyped-def]
+        def _on_invalidate(_dbapi_conn: Any, record: Any, _exc: BaseException | None) -> None:
             writers.leave(record.info)
 
         return engine
@@ -141,7 +142,7 @@ class _WriterQueue:
         self._held = False
         self._timeout_s = timeout_s
 
-    def enter(self, info: dict, urgent: bool = False) -> None:  # type: ignore[type-arg]
+    def enter(self, info: dict[Any, Any], urgent: bool = False) -> None:
         if info.get(self.KEY):
             return  # this connection already holds it (a second transaction before checkin)
         level = 0 if urgent else 1
@@ -161,7 +162,7 @@ class _WriterQueue:
                 self._waiting[level] -= 1
         info[self.KEY] = True
 
-    def leave(self, info: dict) -> None:  # type: ignore[type-arg]
+    def leave(self, info: dict[Any, Any]) -> None:
         if info.pop(self.KEY, False):
             with self._lock:
                 self._held = False

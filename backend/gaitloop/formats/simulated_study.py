@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from gaitloop.core.features import FEATURE_NAMES
 from gaitloop.core.phases import PHASES
 from gaitloop.core.settings import FIXED_DEFAULTS, SETTING_KEYS
@@ -31,7 +33,7 @@ def study_tables(study: SimulatedStudy, *, raw: bool = False) -> TidyTables:
         t.conditions.append(row)
         for li, leg in enumerate(("left", "right")):
             for pi, ph in enumerate(PHASES):
-                fr = {"condition": cid, "leg": leg, "phase": ph.value}
+                fr: dict[str, Any] = {"condition": cid, "leg": leg, "phase": ph.value}
                 fr.update({n: float(x) for n, x in zip(FEATURE_NAMES, c.features[li, pi], strict=True)})
                 t.features.append(fr)
         for rater, r in sorted(c.ratings.items()):

@@ -321,7 +321,12 @@ class RegistryBus:
     def wake(self, session: Session, streams: Sequence[str]) -> None:
         """Wake this process's subscribers of ``streams`` once ``session`` commits."""
         items = [Wake(s) for s in dict.fromkeys(streams)]
-        on_commit(session, lambda: [self.registry.dispatch(i) for i in items])
+
+        def dispatch() -> None:
+            for i in items:
+                self.registry.dispatch(i)
+
+        on_commit(session, dispatch)
 
     def announce(self, session: Session, item: Persisted) -> None:
         """Hand ``item`` to this process's subscribers once ``session`` commits (other

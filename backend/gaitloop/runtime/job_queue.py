@@ -62,6 +62,14 @@ class Recovered:
     deferred: list[int] = field(default_factory=list)  # queued rows nothing in the queue held
 
 
+def _job_id(j: QueueJob) -> int:
+    """Our ``jobs`` row id that a queue job carries (its ``job_id`` argument)."""
+    value = j.task_kwargs["job_id"]
+    if not isinstance(value, (int, float, str)):
+        raise TypeError(f"queue job {j.id}: job_id {value!r} is not a row id")
+    return int(value)
+
+
 def _settle(database_url: str, stalled: dict[int, int], live: set[int]) -> tuple[
         Recovered, dict[int, str]]:
     """The database side of :func:`recover_stalled` (synchronous, run in a thread)."""
@@ -103,13 +111,13 @@ async def recover_stalled(app: procrastinate.App, database_url: str) -> Recovere
     """
     stalled = {j.id: j for j in await app.job_manager.get_stalled_jobs(
         queue=QUEUE, task_name=RUN_TASK, seconds_since_heartbeat=STALLED_AFTER_S)}
-    by_id = {qid: int(j.task_kwargs["job_id"]) for qid, j in stalled.items()  # type: ignore[arg-type]
-             if j.id is not None and "job_id" in j.task_kwargs}
+    by_id = {qid: _job_id(j) for qid, j in stalled.items()
+             if qid is not None and "job_id" in j.task_kwargs}
     live: set[int] = set()
     for state in (Status.TODO, Status.DOING):
         for j in await app.job_manager.list_jobs_async(task=RUN_TASK, status=state.value):
             if "job_id" in j.task_kwargs and j.id not in by_id:
-                live.add(int(j.task_kwargs["job_id"]))  # type: ignore[arg-type]
+                live.add(_job_id(j))
     done, finish = await asyncio.to_thread(_settle, database_url, by_id, live)
     for queue_id, outcome in finish.items():
         job: QueueJob = stalled[queue_id]

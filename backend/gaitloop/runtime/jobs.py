@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
-from sqlalchemy import select, update
+from sqlalchemy import CursorResult, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from gaitloop.db.base import utcnow
@@ -300,11 +300,11 @@ def sweep_stalled(
 def execute(factory: sessionmaker[Session], job_id: int) -> str:
     """Run one queued job to completion; returns its final status. Never raises for job errors."""
     with factory.begin() as session:
-        claimed = session.execute(
+        claimed = cast(CursorResult[Any], session.execute(  # an UPDATE: a cursor result
             update(Job).where(Job.id == job_id, Job.status == "queued")
             .values(status="running", started_at=utcnow(), message="started",
                     worker=worker_identity())
-            .execution_options(synchronize_session=False)).rowcount  # type: ignore[attr-defined]
+            .execution_options(synchronize_session=False))).rowcount
         job = session.get(Job, job_id)
         if job is None:
             log.warning("job %s does not exist", job_id)

@@ -65,16 +65,16 @@ class PlotFeed:
             self._pending, self._last_sent = chunk, now
             return pending
         if pending is None:
-            self._pending = chunk
+            self._pending = waiting = chunk
         else:
             for key, value in chunk.items():
                 if isinstance(value, list):
                     pending[key].extend(value)
                 else:
                     pending[key] = value
-        waiting = self._pending
+            waiting = pending
         if (self._last_sent is not None and now - self._last_sent < self.min_interval_s
                 and len(waiting["gait_index"]) < self.max_samples):
             return None
-        out, self._pending, self._last_sent = self._pending, None, now
-        return out
+        self._pending, self._last_sent = None, now
+        return waiting

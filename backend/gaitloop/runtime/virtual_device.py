@@ -22,6 +22,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,7 @@ def virtual_body(
 ) -> SimSubject:
     """The simulator's subject for ``code``; recorded body data override the drawn ones."""
     body = sample_subject(np.random.default_rng(body_seed(code)), code)
-    changes: dict[str, object] = {}
+    changes: dict[str, Any] = {}
     if height_cm is not None:
         changes["height_m"] = float(height_cm) / 100.0
     if weight_kg is not None:

@@ -4,6 +4,7 @@ same unseen virtual subjects and scenarios (output format of ``gaitloop simulate
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -93,7 +94,7 @@ def run_study_trials(
         if progress is not None:
             progress(j + 1, n_subjects)
     main = summarise(results[recommender])
-    out = {
+    out: dict[str, Any] = {
         "recommender": recommender,
         "table7": table7(results[recommender], subjects),
         "agreement": {k: main[k] for k in RESPONSES},

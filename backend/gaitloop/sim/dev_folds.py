@@ -32,6 +32,11 @@ __all__ = ["diagnose", "fold_model", "run_fold"]
 _STEP = np.array([s.step for s in SETTINGS])
 
 
+def _constant(rec: Any) -> Callable[[Subject, int], Any]:
+    """A recommender factory that hands out ``rec`` for every subject and trial."""
+    return lambda s, k: rec
+
+
 def fold_model(dataset: Dataset, hyper: Hyperparameters, held_out: Sequence[str], *,
                members: int = 0, seed: int = 0, config: ForwardConfig | None = None) -> TrainedModel:
     """Paper model + forward bundle refitted on ``dataset`` without the ``held_out`` subjects."""
@@ -58,8 +63,7 @@ def run_fold(
     makers: dict[str, Callable[[Subject, int], Any]] = {}
     for name, changes in configs.items():
         cfg = replace(model.forward.config, **dict(changes))
-        rec = ForwardRecommender(model, cfg, ensemble=ensemble)
-        makers[name] = lambda s, k, rec=rec: rec
+        makers[name] = _constant(ForwardRecommender(model, cfg, ensemble=ensemble))
     makers.update(extra or {})
     chosen = [sc for sc in SCENARIOS if sc.number in set(scenarios)]
     out: dict[str, list[TrialResult]] = {n: [] for n in makers}

@@ -16,7 +16,7 @@ from typing import Any
 
 from scipy.stats import binomtest
 
-from .trials import TrialResult
+from .trials import TrialResult, ground_truth_of
 
 __all__ = ["paired_reached", "trial_end", "trial_records"]
 
@@ -38,8 +38,8 @@ def trial_records(trials: Sequence[TrialResult]) -> list[dict[str, Any]]:
         out.append({"subject": t.subject, "scenario": t.scenario, "reached_at": t.reached_at,
                     "adaptations": t.adaptations,
                     "end": trial_end(t),
-                    "gt_start": round(float(t.steps[0].ground_truth), 4),
-                    "gt_end": round(float(last.ground_truth), 4)})
+                    "gt_start": round(float(ground_truth_of(t.steps[0])), 4),
+                    "gt_end": round(float(ground_truth_of(last)), 4)})
     return out
 
 

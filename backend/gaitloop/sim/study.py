@@ -143,10 +143,9 @@ def simulate_subject(
         protocol_sets = mixed_protocol(subject, seed=seed)
     else:
         raise ValueError(f"unknown protocol {protocol!r} ({', '.join(PROTOCOLS)})")
-    protocol = protocol_sets
-    plant = VirtualLokomat(subject, protocol[0][1], seed=seed, config=config)
+    plant = VirtualLokomat(subject, protocol_sets[0][1], seed=seed, config=config)
     out = []
-    for ps, u in protocol:
+    for ps, u in protocol_sets:
         plant.set_settings(u)
         rec = plant.record(WALK_S).validated()
         feats = extract_features(rec, skip_s=TRANSIENT_S)

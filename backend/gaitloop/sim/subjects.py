@@ -18,6 +18,7 @@ and hip ROM adjusted accordingly is physiological too, within the subject's comf
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,7 @@ class Subject:
         """Hidden preferred treadmill speed v* = 3.6·v̂*·√(g·L) in km/h."""
         return 3.6 * self.v_hat_pref * float(np.sqrt(G * self.leg_length_m))
 
-    def public(self) -> dict[str, object]:
+    def public(self) -> dict[str, Any]:
         """What a clinic would record about the subject."""
         return {
             "code": self.code,
@@ -155,7 +156,7 @@ def sample_subject(rng: np.random.Generator, code: str) -> Subject:
 def chart_body(subject: Subject) -> tuple[float, float]:
     """(height m, mass kg) as a clinic records them (:meth:`Subject.public`'s rounding)."""
     pub = subject.public()
-    return float(pub["height_m"]), float(pub["mass_kg"])  # type: ignore[arg-type]
+    return float(pub["height_m"]), float(pub["mass_kg"])
 
 
 def sample_subjects(n: int, seed: int | np.random.Generator, prefix: str = "S") -> list[Subject]:

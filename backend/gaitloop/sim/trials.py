@@ -60,6 +60,13 @@ def run_trial(
                     scenario=scenario.number, body=chart_body(subject))
 
 
+def ground_truth_of(step: TrialStep) -> float:
+    """The ground-truth index of a step of a simulated trial (the plant always has one)."""
+    if step.ground_truth is None:
+        raise ValueError("a step of a simulated trial has no ground-truth index")
+    return step.ground_truth
+
+
 def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
     """The Table VII row of :func:`gaitloop.core.trials.summarise` (the study tables' own) for
     these trials, plus the simulator's ground-truth columns.
@@ -79,7 +86,7 @@ def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
     row = core_summarise(to_records(trials))
     gt_improved = gt_not_degraded = n_adapt = 0
     for t in trials:
-        gts = [s.ground_truth for s in t.steps]
+        gts = [ground_truth_of(s) for s in t.steps]
         for a, b in pairwise(gts):
             n_adapt += 1
             gt_improved += b < a - GT_TIE
@@ -90,8 +97,8 @@ def summarise(trials: Sequence[TrialResult]) -> dict[str, object]:
         "improved_gt": 100.0 * gt_improved / n_adapt if n_adapt else None,
         "not_degraded_gt": 100.0 * gt_not_degraded / n_adapt if n_adapt else None,
         "ground_truth": {
-            "start": float(np.mean([t.steps[0].ground_truth for t in trials])) if n else None,
-            "end": float(np.mean([t.steps[-1].ground_truth for t in trials])) if n else None,
+            "start": float(np.mean([ground_truth_of(t.steps[0]) for t in trials])) if n else None,
+            "end": float(np.mean([ground_truth_of(t.steps[-1]) for t in trials])) if n else None,
         },
     }
 
@@ -107,7 +114,7 @@ def calibration(trials: Sequence[TrialResult], threshold: float = 0.6) -> dict[s
             if a.setting is None or a.confidence is None:
                 continue
             ra, rb = int(a.ratings.sum()), int(b.ratings.sum())
-            rows.append((a.confidence, rb > ra, rb >= ra, b.ground_truth < a.ground_truth))
+            rows.append((a.confidence, rb > ra, rb >= ra, ground_truth_of(b) < ground_truth_of(a)))
     if not rows:
         return {"n": 0}
     arr = np.array(rows, dtype=float)

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -184,7 +185,7 @@ class ForwardRecommender:
             mine = None if best is None else best.key
             votes = [self.decide(est, self.score(est, p))[0] for p in self._members]
             confidence = float(np.mean([(None if b is None else b.key) == mine for b in votes]))
-        common = {"delta": _per_setting(est.cands, main.gains), "current": est.current,
+        common: dict[str, Any] = {"delta": _per_setting(est.cands, main.gains), "current": est.current,
                   "predicted_rewards": main.r_now, "strategy": self.name,
                   "model_version": self.model.version, "confidence": confidence,
                   "unsure": None if confidence is None else bool(confidence < self.config.unsure_below)}

@@ -4,8 +4,18 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import Boolean, CheckConstraint, ForeignKey, Integer, String, event, func, select
-from sqlalchemy.orm import Mapped, mapped_column
+from sqlalchemy import (
+    Boolean,
+    CheckConstraint,
+    Connection,
+    ForeignKey,
+    Integer,
+    String,
+    event,
+    func,
+    select,
+)
+from sqlalchemy.orm import Mapped, Mapper, mapped_column
 
 from gaitloop.db.base import Base, UTCDateTime, utcnow
 
@@ -43,7 +53,7 @@ _PENDING = "gaitloop_person_numbers_pending"
 
 
 @event.listens_for(User, "before_insert")
-def _assign_person_number(_mapper, connection, user: User) -> None:  # type: ignore[no-untyped-def]
+def _assign_person_number(_mapper: Mapper[User], connection: Connection, user: User) -> None:
     # Once, at creation, the next free number; it never changes, so exports made before and
     # after someone new takes part give everyone the same code. Users inserted in one flush
     # (one INSERT for several rows) are numbered before any of them is in the table.
@@ -55,7 +65,7 @@ def _assign_person_number(_mapper, connection, user: User) -> None:  # type: ign
 
 
 @event.listens_for(User, "after_insert")
-def _inserted(_mapper, connection, user: User) -> None:  # type: ignore[no-untyped-def]
+def _inserted(_mapper: Mapper[User], connection: Connection, user: User) -> None:
     connection.info.get(_PENDING, set()).discard(user.person_number)
 
 
