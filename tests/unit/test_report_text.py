@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 from datetime import UTC, datetime
+from itertools import pairwise
 
 from gaitloop.exports.report import filter_text, timeline_svg
 from gaitloop.exports.study_tables import StudyFilter
@@ -48,7 +49,7 @@ def test_step_labels_of_a_long_trial_do_not_overlap() -> None:
     svg = timeline_svg(_trial(25))
     spans = _label_spans(svg)
     assert len(spans) == 25
-    for (_, right), (left, _) in zip(spans, spans[1:], strict=False):
+    for (_, right), (left, _) in pairwise(spans):
         assert left >= right, "two step labels overlap"
 
 
