@@ -56,12 +56,19 @@ screenshots: $(VENV)/.dev-installed
 bench: $(VENV)/.dev-installed
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-lint: $(VENV)/.dev-installed
+lint: $(VENV)/.dev-installed node_modules/.installed
 	$(BIN)/ruff check backend tests bench tools
 	$(BIN)/lint-imports
+	$(BIN)/mypy --config-file mypy.ini
+	npm run --silent check
+
+# the frontend's checkers (typescript, eslint, prettier), pinned in package-lock.json
+node_modules/.installed: package.json package-lock.json
+	npm ci --no-audit --no-fund --loglevel=error
+	@touch $@
 
 lock: | $(UV)
 	$(UV) lock
 
 clean:
-	rm -rf $(VENV) $(TOOLS) .pytest_cache
+	rm -rf $(VENV) $(TOOLS) .pytest_cache .mypy_cache node_modules
