@@ -43,6 +43,7 @@ __all__ = ["FRONTEND_DIR", "create_app"]
 
 FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
 API_PREFIX = "/api/v1"
+OPENAPI_URL = f"{API_PREFIX}/openapi.json"
 
 
 class GaitloopAPI(FastAPI):
@@ -75,7 +76,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         lifespan=lifespan,
         docs_url=None,  # install_docs: Swagger UI from local assets, no CDN
         redoc_url=None,  # ReDoc would load from a CDN
-        openapi_url=f"{API_PREFIX}/openapi.json",
+        openapi_url=OPENAPI_URL,
         dependencies=[Depends(check_request)],  # huge ids, NUL characters: 404/422, not 500
     )
     app.state.settings = settings
@@ -101,7 +102,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     app.include_router(session_device_endpoints.router, prefix=API_PREFIX)
     app.include_router(viewer_endpoints.router, prefix=API_PREFIX)
     app.include_router(study_endpoints.router, prefix=API_PREFIX)
-    install_docs(app, app.openapi_url)
+    install_docs(app, OPENAPI_URL)
     if FRONTEND_DIR.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True), name="frontend")
     return app

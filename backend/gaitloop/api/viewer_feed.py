@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from gaitloop.accounts.sign_in import session_user
 from gaitloop.db.engine import read_only
 from gaitloop.db.models import ModelVersion, Recording, StudySession, Subject, Trial, TrialStep
+from gaitloop.db.rows import existing
 from gaitloop.formats.feature_json import mean_matrix
 from gaitloop.runtime.virtual_device import virtual_body
 from gaitloop.trials.actions import current_step
@@ -67,7 +68,8 @@ class DbViewerFeed:
             trial = session.get(Trial, trial_id)
             if trial is None:
                 return None
-            subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
+            subject = existing(session, Subject,
+                               existing(session, StudySession, trial.session_id).subject_id)
             step = current_step(session, trial_id)
             model, version = None, None
             if trial.model_id is not None:

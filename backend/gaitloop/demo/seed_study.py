@@ -128,6 +128,7 @@ def seed_demo_study(
                                  ended_at=began + timedelta(seconds=WALK_S))
                 session.add(cond)
                 session.flush()
+                assert walk.recording is not None  # simulate_subject(keep_recordings=True)
                 enc = encode_recording(walk.recording)
                 fs = extract_features(walk.recording, skip_s=TRANSIENT_S)  # as for an upload
                 session.add(Recording(condition_id=cond.id, source="simulator",

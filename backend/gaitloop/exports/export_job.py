@@ -61,7 +61,7 @@ def create_export(db: Session, runner: jobs.JobRunner, user_id: int | None, fmt:
     return job
 
 
-def run_export_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+def run_export_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:
     """Build the export into a temporary file, then store it; progress 0.02–0.94 by signal
     files written (of those the zip will hold), 0.95–1 for storing."""
     params = dict(job.params)

@@ -72,7 +72,7 @@ class StudyFilter:
     kind: str | None = None
     subjects: tuple[str, ...] = ()
 
-    def apply(self, q: Select) -> Select:  # type: ignore[type-arg]
+    def apply(self, q: Select) -> Select:
         """Restrict a query that already joins StudySession and Subject."""
         if self.date_from is not None:
             q = q.where(StudySession.started_at >= self.date_from)
@@ -376,4 +376,4 @@ def usernames_for(session: Session, codes: Sequence[str]) -> dict[str, str]:
     inv = {c: uid for uid, c in person_codes(session).items()}
     ids = [inv[c] for c in codes if c in inv]
     names = dict(session.execute(select(User.id, User.username).where(User.id.in_(ids))).all())
-    return {c: names.get(inv.get(c), "") for c in codes}
+    return {c: names.get(inv[c], "") if c in inv else "" for c in codes}

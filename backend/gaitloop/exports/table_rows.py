@@ -157,7 +157,7 @@ def collect(db: Session, flt: StudyFilter | None = None) -> ExportTables:
     roles = dict(db.execute(select(User.id, User.role)).all())
     by_username = {users[uid]: code for uid, code in codes.items() if uid in users}
     models = list(db.scalars(select(ModelVersion).order_by(ModelVersion.version)))
-    version_of = {m.id: m.version for m in models}
+    version_of: dict[int | None, int] = {m.id: m.version for m in models}
     R["models"] = [{
         "model_version": m.version, "status": m.status, "active": bool(m.active),
         "strategy": m.strategy, "hyperparameters": m.hyperparameters or {},
@@ -182,18 +182,18 @@ def collect(db: Session, flt: StudyFilter | None = None) -> ExportTables:
     if trial_no:
         for s in db.scalars(select(TrialStep).where(TrialStep.trial_id.in_(list(trial_no)))
                             .order_by(TrialStep.trial_id, TrialStep.index)):
-            rec = s.recommendation or {}
-            stop = bool(rec.get("stop")) if rec else None
+            proposal = s.recommendation or {}
+            stop = bool(proposal.get("stop")) if proposal else None
             changes = (s.applied_change or {}).get("changes") or {}
             first = next((k for k in SETTING_KEYS if k in changes), None)
             R["trial_steps"].append({
                 "trial": trial_no[s.trial_id], "index": s.index,
-                "condition": cond_no.get(s.condition_id), "model_version": version_of.get(
+                "condition": cond_no.get(s.condition_id) if s.condition_id else None, "model_version": version_of.get(
                     s.model_id), "strategy": s.strategy,
-                "rec_setting": None if stop or not rec else rec.get("setting"),
-                "rec_direction": None if stop or not rec else rec.get("direction"),
-                "rec_from": None if stop or not rec else rec.get("from"),
-                "rec_to": None if stop or not rec else rec.get("to"),
+                "rec_setting": None if stop or not proposal else proposal.get("setting"),
+                "rec_direction": None if stop or not proposal else proposal.get("direction"),
+                "rec_from": None if stop or not proposal else proposal.get("from"),
+                "rec_to": None if stop or not proposal else proposal.get("to"),
                 "rec_stop": stop, "recommendation": s.recommendation,
                 "algorithm_stop": bool(s.algorithm_stop), "response": s.response,
                 "response_reason": s.response_reason,

@@ -66,7 +66,7 @@ def load_training_data(
     sessions_used: set[int] = set()
     for c, features, visit, subject in rows:
         ipg = visit.ipg_settings or subject.physiological_settings
-        x = mean_matrix(features)
+        x = mean_matrix(features or {})  # never None: the query asks for features
         s = as_array({k: c.settings[k] for k in SETTING_KEYS})
         for (cid, rid), by_phase in ratings.items():
             if cid != c.id or len(by_phase) != len(PHASE_CODES):

@@ -69,7 +69,7 @@ def request_evaluation(db: Session, runner: jobs.JobRunner, actor: Actor,
     return job
 
 
-def run_evaluation(factory: sessionmaker[Session], params: dict[str, Any], progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+def run_evaluation(factory: sessionmaker[Session], params: dict[str, Any], progress) -> dict[str, Any]:
 
     progress(0.01, "loading training data")
     with factory() as session:
@@ -84,9 +84,9 @@ def run_evaluation(factory: sessionmaker[Session], params: dict[str, Any], progr
     result = cross_validate(
         dataset, splits=splits, seed=int(params.get("seed") or 0), levels=levels,
         workers=int(params.get("workers") or 1), hyper=hyper,
-        progress=lambda f, m="": progress(0.05 + 0.94 * f, m or "cross-validating"))
+        progress=lambda f, m: progress(0.05 + 0.94 * f, m or "cross-validating"))
     return clean_json({"model": model, "snapshot": snapshot, **result})
 
 
-def run_evaluation_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+def run_evaluation_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:
     return run_evaluation(factory, dict(job.params), progress)

@@ -52,7 +52,7 @@ def _hyper_dict(h: Hyperparameters) -> dict[str, Any]:
 def train_and_store(
     factory: sessionmaker[Session],
     params: dict[str, Any],
-    progress,  # type: ignore[no-untyped-def]
+    progress,
     created_by_id: int | None = None,
     activate: bool = False,
 ) -> ModelVersion:
@@ -70,7 +70,10 @@ def train_and_store(
                          "rated data of at least 2 subjects (train with strategy 'paper' "
                          "until then)")
     share = 0.45 if with_forward else 0.87
-    model = train_model(dataset, hyper, progress=lambda f, m="": progress(0.08 + share * f, m))
+    def fitting(f: float, m: str = "") -> None:
+        progress(0.08 + share * f, m)
+
+    model = train_model(dataset, hyper, progress=fitting)
     if with_forward:
 
         progress(0.55, "fitting the forward model and its bootstrap ensemble")
@@ -116,7 +119,7 @@ def _store(factory: sessionmaker[Session], hyper: Hyperparameters, strategy: str
     return row
 
 
-def run_training_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+def run_training_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:
     row = train_and_store(factory, dict(job.params), progress, job.created_by_id)
     with factory.begin() as session:
         events.publish(session, events.job_stream(job.id), "model_ready",

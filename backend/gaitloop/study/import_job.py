@@ -56,7 +56,7 @@ def get_import(db: Session, import_id: int) -> dict[str, Any]:
     return import_state(row, db.get(Job, row.job_id) if row.job_id else None)
 
 
-def run_import_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+def run_import_job(factory: sessionmaker[Session], job: Job, progress) -> dict[str, Any]:
     """Import the stored upload; a refusal is a result (``status: refused`` with the problems),
     not a failed job."""
     import_id = int(job.params["import_id"])

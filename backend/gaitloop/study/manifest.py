@@ -277,11 +277,11 @@ def _merge_subject(line: int, rec: dict[str, str], subjects: dict[str, SubjectFa
             v = _number(rec[col], line, col, problems)
             if v is not None:
                 given[col] = v
-    for col, v in given.items():
+    for col, value in given.items():
         target: dict = facts.ipg if col.startswith("ipg.") else facts.body
         key = col.removeprefix("ipg.")
-        if key in target and target[key] != v:
-            problems.append(Problem(f"{v!r} differs from {target[key]!r} on an earlier row of "
+        if key in target and target[key] != value:
+            problems.append(Problem(f"{value!r} differs from {target[key]!r} on an earlier row of "
                                     f"subject {facts.code!r}", line, col))
         else:
-            target[key] = v
+            target[key] = value

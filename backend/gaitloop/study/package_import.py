@@ -41,6 +41,7 @@ from gaitloop.db.models import (
     TrialStep,
     User,
 )
+from gaitloop.db.rows import existing
 from gaitloop.errors import DomainError
 from gaitloop.exports.table_rows import map_raters
 from gaitloop.formats.recording_blob import encode_recording
@@ -126,7 +127,7 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
         db.add(u)
         db.flush()
         person[p["person"]] = u.id
-    username = {code: db.get(User, uid).username for code, uid in person.items()}
+    username = {code: existing(db, User, uid).username for code, uid in person.items()}
     subj_id: dict[str, int] = {}
     for s in tables["subjects"]:
         ipg = {k: s[f"ipg_{k}"] for k in SETTING_KEYS}
@@ -142,15 +143,15 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
     for s in tables["sessions"]:
         if s["subject"] not in subj_id:
             raise ImportError_("invalid", f"session {s['session']}: unknown subject {s['subject']!r}")
-        row = StudySession(subject_id=subj_id[s["subject"]], kind=s["kind"], status=s["status"],
+        visit_row = StudySession(subject_id=subj_id[s["subject"]], kind=s["kind"], status=s["status"],
                            operator_id=person.get(s["operator"]) if s["operator"] else None,
                            protocol=s["protocol"], ipg_settings=s["ipg_settings"],
                            fixed_settings=s["fixed_settings"] or {},
                            hardware_notes=s["hardware_notes"] or "", source=s["source"],
                            started_at=_when(s["started_at"]), ended_at=_when(s["ended_at"]))
-        db.add(row)
+        db.add(visit_row)
         db.flush()
-        sess_id[s["session"]] = row.id
+        sess_id[s["session"]] = visit_row.id
     feats: dict[int, dict[str, dict[str, dict[str, float]]]] = {}
     for f in tables["features"]:
         feats.setdefault(f["condition"], {}).setdefault(f["leg"], {})[f["phase"]] = {
@@ -159,13 +160,13 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
     n_signals = 0
     for c in tables["conditions"]:
         settings = {k: c[k] for k in (*SETTING_KEYS, *FIXED_KEYS) if c[k] is not None}
-        row = Condition(session_id=sess_id[c["session"]], index=c["index"], settings=settings,
+        cond_row = Condition(session_id=sess_id[c["session"]], index=c["index"], settings=settings,
                         protocol_set=c["set_index"], label=_condition_label(c), plan=c["plan"],
                         created_at=_when(c["created_at"]), started_at=_when(c["started_at"]),
                         steady_at=_when(c["steady_at"]), ended_at=_when(c["ended_at"]))
-        db.add(row)
+        db.add(cond_row)
         db.flush()
-        cond_id[c["condition"]] = row.id
+        cond_id[c["condition"]] = cond_row.id
         if c["recording_source"] is None:
             continue
         features = None
@@ -187,7 +188,7 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
             n_signals += 1
         else:
             data, n_samples, channels = zlib.compress(b""), c["n_samples"], c["channels"]
-        db.add(Recording(condition_id=row.id, source=c["recording_source"],
+        db.add(Recording(condition_id=cond_row.id, source=c["recording_source"],
                          sample_rate=c["sample_rate"], n_samples=n_samples, channels=channels,
                          data=data, sha256=c["sha256"], features=features))
     for r in tables["ratings"]:
@@ -199,29 +200,29 @@ def import_package(db: Session, source: str | Path | bytes, actor: Any = "import
         snap = map_raters(dict(m["training_snapshot"] or {}), username, None)
         if "sessions" in snap:
             snap["sessions"] = [inv_sess[n] for n in snap["sessions"] if n in inv_sess]
-        row = ModelVersion(version=m["model_version"], status=m["status"], active=m["active"],
+        model_row = ModelVersion(version=m["model_version"], status=m["status"], active=m["active"],
                            strategy=m["strategy"], hyperparameters=m["hyperparameters"] or {},
                            training_snapshot=snap,
                            parameters=map_raters(m["parameters"], username, None),
                            metrics=map_raters(m["metrics"], username, None), error=m["error"],
                            created_at=_when(m["created_at"]),
                            activated_at=_when(m["activated_at"]))
-        db.add(row)
+        db.add(model_row)
         db.flush()
-        model_id[m["model_version"]] = row.id
+        model_id[m["model_version"]] = model_row.id
     trial_id: dict[int, int] = {}
     for t in tables["trials"]:
         init = {k: t[f"initial_{k}"] for k in SETTING_KEYS}
-        row = Trial(session_id=sess_id[t["session"]], model_id=model_id.get(t["model_version"]),
+        trial_row = Trial(session_id=sess_id[t["session"]], model_id=model_id.get(t["model_version"]),
                     strategy=t["strategy"], device=t["device"], scenario=t["scenario"],
                     speedup=t["speedup"], state=t["state"], initial_settings=init,
                     current_settings=dict(init), locked=t["locked"] or [], outcome=t["outcome"],
                     started_at=_when(t["started_at"]), finished_at=_when(t["finished_at"]))
-        db.add(row)
+        db.add(trial_row)
         db.flush()
-        trial_id[t["trial"]] = row.id
+        trial_id[t["trial"]] = trial_row.id
     for s in tables["trial_steps"]:
-        trial = db.get(Trial, trial_id[s["trial"]])
+        trial = existing(db, Trial, trial_id[s["trial"]])
         db.add(TrialStep(
             trial_id=trial.id, index=s["index"], condition_id=cond_id.get(s["condition"]),
             model_id=model_id.get(s["model_version"]), strategy=s["strategy"],

@@ -28,6 +28,7 @@ from gaitloop.db.engine import read_only
 from gaitloop.db.hooks import on_commit
 from gaitloop.db.models import Condition, StudySession, Subject
 from gaitloop.db.models import Recording as RecordingRow
+from gaitloop.db.rows import existing
 from gaitloop.errors import DomainError
 from gaitloop.formats.feature_json import features_to_json
 from gaitloop.formats.recording_blob import encode_recording
@@ -61,7 +62,7 @@ class WalkerConfig:
 class _Walk:
     session_id: int
     condition_id: int
-    device: object
+    device: VirtualDevice
     target: dict | None = None  # (condition_id, settings) waiting to be walked
     chunks: list[dict[str, np.ndarray]] = field(default_factory=list)
     n: int = 0
@@ -88,9 +89,9 @@ class SessionWalkers:
         """Walk ``condition_id`` of the session now (start the walker or retarget it)."""
 
         with read_only(self.factory) as s:
-            cond = s.get(Condition, condition_id)
-            visit = s.get(StudySession, session_id)
-            subject = s.get(Subject, visit.subject_id)
+            cond = existing(s, Condition, condition_id)
+            visit = existing(s, StudySession, session_id)
+            subject = existing(s, Subject, visit.subject_id)
             settings = as_array({k: cond.settings[k] for k in cond.settings
                                  if k not in ("guidance_force", "pelvic")})
             has_recording = s.scalar(select(RecordingRow.id).where(
@@ -183,7 +184,7 @@ class SessionWalkers:
                                channels=enc.channels, data=enc.data, sha256=enc.sha256,
                                features=features_to_json(fs, self.config.transient_s))
             s.add(row)
-            cond = s.get(Condition, condition_id)
+            cond = existing(s, Condition, condition_id)
             now = utcnow()
             cond.steady_at = cond.steady_at or now
             cond.ended_at = now

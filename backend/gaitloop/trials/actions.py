@@ -32,6 +32,7 @@ from gaitloop.db.models import (
     TrialStep,
     User,
 )
+from gaitloop.db.rows import existing
 from gaitloop.errors import DomainError
 from gaitloop.runtime import audit, events
 from gaitloop.runtime.virtual_device import virtual_body
@@ -317,7 +318,8 @@ def apply_change(
                              "settings", status=409)
         target = {**current, rec["setting"]: float(rec["proposed"][rec["setting"]])}
         source = "recommendation"
-    subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
+    subject = existing(session, Subject,
+                       existing(session, StudySession, trial.session_id).subject_id)
     target = _validated(subject, target)
     changed = {k: {"from": current[k], "to": target[k]} for k in SETTING_KEYS
                if abs(target[k] - current[k]) > 1e-9}
@@ -442,7 +444,7 @@ def finish_trial(session: Session, actor: Any, trial_id: int, aborted: bool = Fa
     trial = _trial(session, trial_id)
     trial.state = "aborted" if aborted else "finished"
     trial.finished_at = utcnow()
-    visit = session.get(StudySession, trial.session_id)
+    visit = existing(session, StudySession, trial.session_id)
     visit.status = "aborted" if aborted else "finished"
     visit.ended_at = trial.finished_at
     trial.outcome = outcome_summary(session, trial)

@@ -50,6 +50,7 @@ from gaitloop.core.signals import Recording, RecordingError
 from gaitloop.db.base import UTCDateTime, utcnow
 from gaitloop.db.engine import mark_urgent, read_only
 from gaitloop.db.models import Condition, StudySession, Subject, Trial, TrialStep
+from gaitloop.db.rows import existing
 from gaitloop.formats.feature_json import features_to_json
 from gaitloop.runtime import audit, events
 from gaitloop.runtime.plot_feed import PlotFeed
@@ -162,15 +163,19 @@ class TrialEngine:
         # transaction there would wait for SQLite's write lock while the request holding it
         # waits for the loop to commit (a deadlock until the busy timeout)
         with read_only(self.factory) as session:
-            trial = session.get(Trial, trial_id)
-            subject = session.get(Subject, session.get(StudySession, trial.session_id).subject_id)
+            trial = existing(session, Trial, trial_id)
+            subject = existing(session, Subject,
+                               existing(session, StudySession, trial.session_id).subject_id)
             body = virtual_body(subject.code, subject.height_cm, subject.weight_kg,
                                 subject.age_years, subject.sex)
             settings = as_array(trial.current_settings)
             speedup = trial.speedup
+        def sink(channels: dict[str, np.ndarray], sample_rate: float) -> None:
+            self.ingest(trial_id, channels, sample_rate)
+
         device = VirtualDevice(
             body, settings, seed=seed if seed is not None else body_seed(f"trial-{trial_id}"),
-            sink=lambda ch, fs: self.ingest(trial_id, ch, fs),
+            sink=sink,
             poll=lambda: self._poll_commands(rt), speedup=speedup,
             walk_s=self.config.transient_s + self.config.measure_s,
         )

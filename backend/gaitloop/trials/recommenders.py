@@ -28,6 +28,7 @@ from gaitloop.db.models import (
     Trial,
     TrialStep,
 )
+from gaitloop.db.rows import existing
 from gaitloop.formats.feature_json import mean_matrix
 from gaitloop.study.subjects import parse_bounds
 
@@ -99,7 +100,7 @@ def recommendation_dict(rec: Recommendation, model_version: int | None) -> dict[
     out = json_safe(rec.to_dict())
     out["model_version"] = model_version
     if getattr(rec, "confidence", None) is not None:
-        out["confidence"] = rec.confidence  # type: ignore[attr-defined]
+        out["confidence"] = rec.confidence
     return out
 
 
@@ -128,7 +129,7 @@ def trial_history(
     for row in rows:
         if row.condition_id is None:
             continue
-        cond = session.get(Condition, row.condition_id)
+        cond = existing(session, Condition, row.condition_id)
         features = (None if row.measured_features is None
                     else np.asarray(row.measured_features, dtype=float))
         if features is None:  # steps measured before the features were kept on the step
@@ -185,6 +186,8 @@ def trial_context(session: Session, trial_id: int) -> TrialContext | None:
         return None
     (model_id, strategy, settings, locked, state, bounds, height, weight, step_id, index, cond_id,
      empty, measured) = row
+    if model_id is None:  # every trial starts with a model version (start_trial)
+        raise LookupError(f"trial {trial_id} has no model version")
     return TrialContext(trial_id, model_id, strategy, dict(settings), tuple(locked or ()), bounds,
                         height, weight, step_id, index, cond_id, state == "running" and bool(empty),
                         None if measured is None else np.asarray(measured, dtype=float))
@@ -255,6 +258,6 @@ def recommend(session: Session, ctx: TrialContext, features: np.ndarray, *,
 
 
 def _history(session: Session, ctx: TrialContext) -> tuple[np.ndarray | None, tuple[Visit, ...]]:
-    trial = session.get(Trial, ctx.trial_id)
-    step = session.get(TrialStep, ctx.step_id)
+    trial = existing(session, Trial, ctx.trial_id)
+    step = existing(session, TrialStep, ctx.step_id)
     return trial_history(session, trial, step)

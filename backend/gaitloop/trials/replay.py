@@ -84,7 +84,7 @@ def replay(
     by_trial: dict[int, dict[str, int]] = defaultdict(lambda: {"n": 0, "same": 0})
     stops = 0
     for step, trial, cond, features, subject in session.execute(q):
-        ctx = StepContext(features=mean_matrix(features),
+        ctx = StepContext(features=mean_matrix(features or {}),
                           settings=as_array({k: cond.settings[k] for k in SETTING_KEYS}),
                           locked=frozenset(trial.locked or ()), bounds=_bounds(subject),
                           step_index=step.index)

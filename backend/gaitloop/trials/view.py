@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 
 from gaitloop.core.settings import FIXED_DEFAULTS
 from gaitloop.db.models import ModelVersion, StudySession, Subject, Trial, TrialStep, User
+from gaitloop.db.rows import existing
 from gaitloop.trials.actions import _steps, _trial
 
 __all__ = ["trial_list", "trial_state"]
@@ -40,8 +41,8 @@ def _step_state(s: TrialStep, usernames: dict[int, str]) -> dict[str, Any]:
 def trial_state(session: Session, trial_id: int) -> dict[str, Any]:
     """Everything a client needs to draw a trial (also the SSE ``state`` event)."""
     trial = _trial(session, trial_id, running=False)
-    visit = session.get(StudySession, trial.session_id)
-    subject = session.get(Subject, visit.subject_id)
+    visit = existing(session, StudySession, trial.session_id)
+    subject = existing(session, Subject, visit.subject_id)
     steps = _steps(session, trial.id)
     ids = {s.response_user_id for s in steps if s.response_user_id}
     usernames = dict(session.execute(select(User.id, User.username).where(User.id.in_(ids))).all()) \
