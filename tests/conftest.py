@@ -150,6 +150,10 @@ SLOW = (
     "tests/api/test_login_xff_live.py",
     "tests/api/test_study_import_toy_plant.py",
     "tests/api/test_table7_sim_parity.py",
+    "tests/api/test_health.py::test_health_503_when_database_unreachable",  # a 10 s connect wait
+    "tests/test_deploy_files.py",  # docker-compose processes, ~2 s each
+    "tests/unit/test_dataset_builders.py::test_core_dataset_does_not_import_pandas",  # a process
+    "tests/unit/test_library_doc.py::test_the_walkthrough_runs",  # the library page's study
 )
 SLOW_FIXTURES = {"trained"}
 
