@@ -1,7 +1,7 @@
 """Device ingest: the path a robot adapter pushes samples and applied settings through.
 
 A robot adapter authenticates with a service token (``Authorization: Bearer``, scope ingest),
-watches ``GET /trials/{id}/events`` for ``settings_applied``, applies them on the robot, confirms
+watches ``GET /devices/{trial_id}/events`` for ``settings_applied``, applies them on the robot, confirms
 with ``POST /devices/{trial_id}/settings``, and streams samples in chunks to
 ``POST /devices/{trial_id}/samples``. The virtual Lokomat uses the same engine entry points
 in-process.
@@ -13,15 +13,32 @@ from typing import Any
 
 from fastapi import APIRouter, Depends, Request
 from sqlalchemy.orm import Session
+from sse_starlette import EventSourceResponse
 
 from gaitloop.accounts.dependencies import Principal, require_device
+from gaitloop.runtime import events
 from gaitloop.trials import device_ingest as service
 from gaitloop.trials.schemas import DeviceSettingsIn, DeviceSettingsOut, SamplesIn, SamplesOut
 from gaitloop.web.deps import get_db, reads_only
 from gaitloop.web.routing import TransactionRoute
+from gaitloop.web.sse import StreamTicket, admit_stream, event_stream_response, stream_responses
 
 router = APIRouter(route_class=TransactionRoute, prefix="/devices", tags=["devices"])
 _device = require_device("admin")
+
+
+@router.get("/{trial_id}/events", response_class=EventSourceResponse,
+            responses=stream_responses("state (trial, state, step, settings), then "
+                                       + ", ".join(sorted(service.DEVICE_EVENT_KINDS))),
+            summary="What the robot is told (Server-Sent Events; replay with Last-Event-ID)")
+def device_events(trial_id: int, request: Request,
+                  ticket: StreamTicket = Depends(admit_stream, scope="function"),
+                  db: Session = Depends(get_db, scope="function"),
+                  _: Principal = Depends(_device)) -> EventSourceResponse:
+    service.watched_trial(db, trial_id)
+    return event_stream_response(request, events.trial_stream(trial_id),
+                                 lambda s: service.device_state(s, trial_id), request_session=db,
+                                 ticket=ticket, kinds=service.DEVICE_EVENT_KINDS)
 
 
 @router.post("/{trial_id}/samples", response_model=SamplesOut,

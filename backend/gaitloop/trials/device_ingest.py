@@ -19,9 +19,14 @@ from gaitloop.trials.actions import TrialError, current_step
 if TYPE_CHECKING:
     from gaitloop.trials.engine import TrialEngine
 
-__all__ = ["MAX_CHUNK_SAMPLES", "confirm_settings", "external_trial", "ingest_samples"]
+__all__ = ["DEVICE_EVENT_KINDS", "MAX_CHUNK_SAMPLES", "confirm_settings", "device_state",
+           "external_trial", "ingest_samples"]
 
 MAX_CHUNK_SAMPLES = 20_000
+
+#: what a robot adapter is told on ``GET /devices/{trial_id}/events``: the commands it acts on,
+#: nothing of the ratings or answers (it needs none of them)
+DEVICE_EVENT_KINDS = frozenset({"settings_applied", "trial_finished", "measurement_failed"})
 
 
 def external_trial(db: Session, trial_id: int) -> Trial:
@@ -36,6 +41,26 @@ def external_trial(db: Session, trial_id: int) -> Trial:
         raise TrialError("virtual_device", "this trial is walked by the virtual device",
                          status=409)
     return trial
+
+
+def watched_trial(db: Session, trial_id: int) -> Trial:
+    """A trial walked by an external device, running or ended (an adapter learns of the end):
+    404, or 409 for a trial that the virtual device walks."""
+    trial = db.get(Trial, trial_id)
+    if trial is None:
+        raise TrialError("not_found", f"trial {trial_id} not found", status=404)
+    if trial.device != "external":
+        raise TrialError("virtual_device", "this trial is walked by the virtual device",
+                         status=409)
+    return trial
+
+
+def device_state(db: Session, trial_id: int) -> dict[str, Any]:
+    """What a robot adapter needs to (re)start: the trial's state, the step being walked and
+    the settings to run (the first event of ``GET /devices/{trial_id}/events``)."""
+    trial = watched_trial(db, trial_id)
+    return {"trial": trial.id, "state": trial.state, "step": current_step(db, trial_id).index,
+            "settings": dict(trial.current_settings)}
 
 
 def _chunk(channels: dict[str, list[float]]) -> dict[str, np.ndarray]:

@@ -211,6 +211,7 @@ def event_stream_response(
     state: Callable[[Session], dict[str, Any]],
     request_session: Session | None = None,
     ticket: StreamTicket | None = None,
+    kinds: frozenset[str] | None = None,
 ) -> EventSourceResponse:
     """An SSE response for ``stream``; ``state(session)`` builds the initial ``state`` payload.
 
@@ -218,7 +219,8 @@ def event_stream_response(
     committed and closed here: a stream lasts minutes, and an open transaction would hold
     SQLite's lock (and a pooled connection) for all of it. The stream uses short sessions, one
     per table read, each in one of the admission's read turns. ``ticket`` (from
-    :func:`admit_stream`) is held until the first table read is done.
+    :func:`admit_stream`) is held until the first table read is done. ``kinds``: send only
+    events of these kinds (and the ``state`` snapshot); None sends every kind.
     """
     if request_session is not None:
         request_session.commit()
@@ -252,7 +254,9 @@ def event_stream_response(
                 sub, last_seen=last_seen, snapshot=first_snapshot, fetch=fetch,
                 poll_s=bus.fallback_poll_s, disconnected=request.is_disconnected,
             ):
-                yield item
+                if kinds is None or item.event in kinds or item.event == "state" \
+                        or item.event is None:
+                    yield item
         finally:
             bus.unsubscribe(sub)
             if ticket is not None:
