@@ -104,7 +104,7 @@ def test_job_zip_equals_the_in_request_export(study, client_as, api_app: FastAPI
 
 def test_progress_counts_signal_files(study, client_as, api_app: FastAPI,
                                       db_session_factory) -> None:
-    client = client_as("admin")
+    client = client_as("researcher")
     res = client.post(f"{API}/study/exports", json={"subject": [study["subjects"][0]]})
     assert res.status_code == 202, res.text
     with db_session_factory() as db:

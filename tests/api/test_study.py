@@ -160,11 +160,11 @@ def test_filters_and_roles(study, client_as, anon) -> None:
     res = client.get(f"{API}/study/table7", params={"kind": "nope"})
     assert res.status_code == 422 and res.json()["error"]["field"] == "kind"
     assert client.get(f"{API}/study/table7", params={"date_from": "x"}).status_code == 422
-    for role in ("therapist", "clinician"):
+    for role in ("therapist", "clinician", "admin"):  # admins see no study data
         assert client_as(role).get(f"{API}/study/table7").status_code == 403
         assert client_as(role).get(f"{API}/study/export").status_code == 403
+        assert client_as(role).get(f"{API}/study/agreement").status_code == 403
     assert anon.get(f"{API}/study/interrater").status_code == 401
-    assert client_as("admin").get(f"{API}/study/agreement").status_code == 200
     exported = _csvs(client)
     sub = client.get(f"{API}/study/export", params={"subject": "S02", "kind": "closed_loop"})
     zf = zipfile.ZipFile(io.BytesIO(sub.content))

@@ -31,8 +31,8 @@ from gaitloop.web.deps import get_db
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, prefix="/study", tags=["study"])
-_research = require_roles("researcher", "admin")
-_read = require_roles("researcher", "admin", read=True)
+_research = require_roles("researcher")
+_read = require_roles("researcher", read=True)
 
 
 def study_filter(

@@ -20,8 +20,8 @@ from gaitloop.web.deps import get_db
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, tags=["study"])
-_research = require_roles("researcher", "admin")
-_read = require_roles("researcher", "admin", read=True)
+_research = require_roles("researcher")
+_read = require_roles("researcher", read=True)
 
 #: the largest zip a study import takes (512 MiB: 16 subjects × 32 conditions of 75 s are ~150 MiB)
 MAX_IMPORT_BYTES = 512 * 1024 * 1024
