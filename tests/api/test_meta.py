@@ -63,3 +63,81 @@ def test_meta_needs_no_session_and_is_read_only(api_app) -> None:  # type: ignor
     with TestClient(api_app) as client:
         assert client.get(f"{API}/meta").status_code == 200
         assert client.post(f"{API}/meta", json={}).status_code == 405
+
+
+def test_meta_publishes_the_product_lists_from_their_one_definition(api_app) -> None:  # type: ignore[no-untyped-def]
+    from typing import get_args
+
+    from gaitloop.core.trials import RESPONSE_LABELS, RESPONSES
+    from gaitloop.db.models import ROLE_LABELS, ROLES
+    from gaitloop.db.models.learning import JOB_FINAL_STATUSES, JOB_STATUS_LABELS, JOB_STATUSES
+    from gaitloop.db.models.study import SESSION_KIND_LABELS, SESSION_KINDS
+    from gaitloop.study.protocol_plans import (
+        DEFAULT_PROTOCOL,
+        PROTOCOL_DESCRIPTIONS,
+        PROTOCOL_LABELS,
+        PROTOCOLS,
+    )
+    from gaitloop.study.subject_schemas import Sex
+    from gaitloop.trials.schemas import (
+        DEVICE_LABELS,
+        DEVICES,
+        SPEEDUP_MAX,
+        SPEEDUP_MIN,
+        VIRTUAL_SPEEDUPS,
+        ResponseIn,
+        TrialIn,
+    )
+
+    with TestClient(api_app) as client:
+        body = client.get(f"{API}/meta").json()
+    assert body["roles"] == [{"name": r, "label": ROLE_LABELS[r]} for r in ROLES]
+    assert body["roles"][-1] == {"name": "admin", "label": "Administrator"}
+    assert body["protocols"] == [
+        {"name": p, "label": PROTOCOL_LABELS[p], "description": PROTOCOL_DESCRIPTIONS[p],
+         "default": p == DEFAULT_PROTOCOL} for p in PROTOCOLS]
+    assert [p["name"] for p in body["protocols"] if p["default"]] == ["table8"]
+    assert [d["name"] for d in body["devices"]] == list(DEVICES) == list(
+        get_args(TrialIn.model_fields["device"].annotation))
+    assert body["devices"] == [
+        {"name": "virtual", "label": DEVICE_LABELS["virtual"], "speedups": list(VIRTUAL_SPEEDUPS)},
+        {"name": "external", "label": DEVICE_LABELS["external"], "speedups": None}]
+    assert body["devices"][0]["speedups"] == [1, 10, 100, 200]
+    assert body["speedup"] == {"min": SPEEDUP_MIN, "max": SPEEDUP_MAX} == {"min": 0.1, "max": 200}
+    assert body["answers"] == [{"value": a, "label": RESPONSE_LABELS[a]} for a in RESPONSES]
+    assert [a["value"] for a in body["answers"]] == list(
+        get_args(ResponseIn.model_fields["answer"].annotation)) == ["agree", "disagree", "unsure"]
+    assert body["job_statuses"] == [
+        {"status": s, "label": JOB_STATUS_LABELS[s], "final": s in JOB_FINAL_STATUSES}
+        for s in JOB_STATUSES]
+    assert body["session_kinds"] == [{"name": k, "label": SESSION_KIND_LABELS[k]}
+                                     for k in SESSION_KINDS]
+    fields = body["subject_fields"]
+    assert fields["height_cm"] == {"min": 100, "min_exclusive": True, "max": 230,
+                                   "max_exclusive": False}
+    assert fields["weight_kg"] == {"min": 20, "min_exclusive": True, "max": 200,
+                                   "max_exclusive": False}
+    assert fields["age_years"] == {"min": 1, "min_exclusive": False, "max": 120,
+                                   "max_exclusive": False}
+    assert fields["sex"] == list(get_args(Sex)) and fields["sex_default"] == "unknown"
+    assert fields["code_max_length"] == 64
+
+
+def test_meta_subject_limits_are_the_ones_the_server_enforces(api_app) -> None:  # type: ignore[no-untyped-def]
+    """A value just past a published limit is refused by the schema, one on it is not."""
+    from pydantic import ValidationError
+
+    from gaitloop.study.subject_schemas import SubjectIn
+
+    with TestClient(api_app) as client:
+        fields = client.get(f"{API}/meta").json()["subject_fields"]
+    ok = {"code": "S-07", "height_cm": 170, "weight_kg": 70, "age_years": 40}
+    for name in ("height_cm", "weight_kg", "age_years"):
+        lim = fields[name]
+        SubjectIn(**{**ok, name: lim["max"]})
+        for bad in ([lim["min"]] if lim["min_exclusive"] else [lim["min"] - 1]) + [lim["max"] + 1]:
+            try:
+                SubjectIn(**{**ok, name: bad})
+            except ValidationError:
+                continue
+            raise AssertionError(f"{name}={bad} accepted")

@@ -1,5 +1,7 @@
 """Reference data for clients (``/meta``): settings, phases, rating meanings, test scenarios,
-strategies, stop reasons, trial event kinds and the walk timing.
+strategies, stop reasons, trial event kinds, the walk timing, and the product's lists: roles,
+protocols, devices and their speed-ups, answers, job statuses, subject field limits, session
+kinds — each read from the server's one definition.
 
 Read-only and the same for everybody (it is the paper's vocabulary and the product's, no study
 data), so the browser can label settings in physical units, draw phase windows, offer the Table VI
@@ -8,8 +10,9 @@ scenarios and the strategies, and word stops and timeline events without hard-co
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, get_args
 
+import annotated_types as at
 from fastapi import APIRouter, Response
 
 from gaitloop.api.schemas import MetaOut
@@ -26,8 +29,26 @@ from gaitloop.core.protocol import (
     TRANSIENT_S,
 )
 from gaitloop.core.settings import FIXED_DEFAULTS, FIXED_SETTINGS, SETTINGS, SettingSpec
+from gaitloop.core.trials import RESPONSE_LABELS, RESPONSES
+from gaitloop.db.models import ROLE_LABELS, ROLES
+from gaitloop.db.models.learning import JOB_FINAL_STATUSES, JOB_STATUS_LABELS, JOB_STATUSES
+from gaitloop.db.models.study import SESSION_KIND_LABELS, SESSION_KINDS
 from gaitloop.runtime.events import EPHEMERAL_KINDS, TRIAL_EVENT_KINDS
+from gaitloop.study.protocol_plans import (
+    DEFAULT_PROTOCOL,
+    PROTOCOL_DESCRIPTIONS,
+    PROTOCOL_LABELS,
+    PROTOCOLS,
+)
+from gaitloop.study.subject_schemas import Sex, SubjectIn
 from gaitloop.study.subjects import CODE_INPUT_PATTERN, CODE_RULE
+from gaitloop.trials.schemas import (
+    DEVICE_LABELS,
+    DEVICES,
+    SPEEDUP_MAX,
+    SPEEDUP_MIN,
+    VIRTUAL_SPEEDUPS,
+)
 from gaitloop.web.routing import TransactionRoute
 
 router = APIRouter(route_class=TransactionRoute, tags=["meta"])
@@ -42,6 +63,26 @@ def _spec(s: SettingSpec, symbol: str | None) -> dict[str, Any]:
 def _strategy(name: str) -> dict[str, Any]:
     return {"name": name, "label": STRATEGY_LABELS[name], "live": name in LIVE_STRATEGIES,
             "default": name == DEFAULT_STRATEGY, "reads_ratings": name in READS_RATINGS}
+
+
+def _limits(name: str) -> dict[str, Any]:
+    """The bounds of a number field of a new subject, read from its schema (SubjectIn)."""
+    out: dict[str, Any] = {"min": None, "min_exclusive": False, "max": None,
+                           "max_exclusive": False}
+    for m in SubjectIn.model_fields[name].metadata:
+        if isinstance(m, at.Gt | at.Ge):
+            out["min"], out["min_exclusive"] = (m.gt, True) if isinstance(m, at.Gt) else (m.ge, False)
+        elif isinstance(m, at.Lt | at.Le):
+            out["max"], out["max_exclusive"] = (m.lt, True) if isinstance(m, at.Lt) else (m.le, False)
+    return out
+
+
+def _subject_fields() -> dict[str, Any]:
+    code_max = next(m.max_length for m in SubjectIn.model_fields["code"].metadata
+                    if isinstance(m, at.MaxLen))
+    return {"height_cm": _limits("height_cm"), "weight_kg": _limits("weight_kg"),
+            "age_years": _limits("age_years"), "sex": list(get_args(Sex)),
+            "sex_default": SubjectIn.model_fields["sex"].default, "code_max_length": code_max}
 
 
 def meta() -> dict[str, Any]:
@@ -71,6 +112,19 @@ def meta() -> dict[str, Any]:
                    # live view says "no samples arriving" (adapters stream every ~0.1–1 s)
                    "no_samples_s": 20},
         "subject_code": {"pattern": CODE_INPUT_PATTERN, "rule": CODE_RULE},
+        "roles": [{"name": r, "label": ROLE_LABELS[r]} for r in ROLES],
+        "protocols": [{"name": p, "label": PROTOCOL_LABELS[p],
+                       "description": PROTOCOL_DESCRIPTIONS[p], "default": p == DEFAULT_PROTOCOL}
+                      for p in PROTOCOLS],
+        "devices": [{"name": d, "label": DEVICE_LABELS[d],
+                     "speedups": list(VIRTUAL_SPEEDUPS) if d == "virtual" else None}
+                    for d in DEVICES],
+        "speedup": {"min": SPEEDUP_MIN, "max": SPEEDUP_MAX},
+        "answers": [{"value": a, "label": RESPONSE_LABELS[a]} for a in RESPONSES],
+        "job_statuses": [{"status": s, "label": JOB_STATUS_LABELS[s],
+                          "final": s in JOB_FINAL_STATUSES} for s in JOB_STATUSES],
+        "subject_fields": _subject_fields(),
+        "session_kinds": [{"name": k, "label": SESSION_KIND_LABELS[k]} for k in SESSION_KINDS],
     }
 
 
@@ -82,6 +136,8 @@ def get_meta(response: Response) -> dict[str, Any]:
     observations and the ten test scenarios with the therapists' expected adaptations; the
     strategies (label, whether a live trial may run it, the default, whether it reads the walk's
     ratings); the stop reasons in words; the trial event kinds with their meaning; protocol
-    timing in seconds (Appendix)."""
+    timing in seconds (Appendix); the user roles, data-collection protocols, trial devices (with
+    the virtual device's speed-ups and the accepted range), answers to a recommendation, job
+    statuses, the limits of a new subject's fields and the session kinds."""
     response.headers["Cache-Control"] = "public, max-age=3600"
     return meta()

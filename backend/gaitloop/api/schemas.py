@@ -85,6 +85,62 @@ class SubjectCodeOut(BaseModel):
     rule: str
 
 
+class RoleOut(BaseModel):
+    name: str
+    label: str
+
+
+class ProtocolOut(BaseModel):
+    name: str
+    label: str
+    description: str
+    default: bool
+
+
+class DeviceOut(BaseModel):
+    name: str
+    label: str
+    speedups: list[float] | None = Field(description="the speed-ups (× real time) the UI "
+                                                     "offers; null: real time only")
+
+
+class SpeedupRangeOut(BaseModel):
+    min: float
+    max: float
+
+
+class AnswerOut(BaseModel):
+    value: str
+    label: str
+
+
+class JobStatusOut(BaseModel):
+    status: str
+    label: str
+    final: bool = Field(description="the job never changes again")
+
+
+class NumberLimitsOut(BaseModel):
+    min: float | None
+    min_exclusive: bool
+    max: float | None
+    max_exclusive: bool
+
+
+class SubjectFieldsOut(BaseModel):
+    height_cm: NumberLimitsOut
+    weight_kg: NumberLimitsOut
+    age_years: NumberLimitsOut
+    sex: list[str]
+    sex_default: str
+    code_max_length: int
+
+
+class SessionKindOut(BaseModel):
+    name: str
+    label: str
+
+
 class MetaOut(BaseModel):
     settings: list[SettingSpecOut]
     fixed_settings: list[FixedSettingOut]
@@ -97,6 +153,14 @@ class MetaOut(BaseModel):
     event_kinds: list[EventKindOut]
     timing: TimingOut
     subject_code: SubjectCodeOut
+    roles: list[RoleOut]
+    protocols: list[ProtocolOut]
+    devices: list[DeviceOut]
+    speedup: SpeedupRangeOut
+    answers: list[AnswerOut]
+    job_statuses: list[JobStatusOut]
+    subject_fields: SubjectFieldsOut
+    session_kinds: list[SessionKindOut]
 
 
 class HealthErrorOut(BaseModel):

@@ -34,10 +34,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RESPONSES", "ROW_KEYS", "StepRecord", "TrialRecord", "summarise", "table7",
+__all__ = ["RESPONSES", "RESPONSE_LABELS", "ROW_KEYS", "StepRecord", "TrialRecord", "summarise", "table7",
            "table7_by_strategy"]
 
 RESPONSES: tuple[str, ...] = ("agree", "disagree", "unsure")
+#: What the UI calls each answer (GET /meta).
+RESPONSE_LABELS: dict[str, str] = {"agree": "Agree", "disagree": "Disagree", "unsure": "Unsure"}
+assert tuple(RESPONSE_LABELS) == RESPONSES
 
 ROW_KEYS: tuple[str, ...] = (
     "trials", "apt", "improved", "not_degraded", "adaptations", "reached", "reached_share",

@@ -45,6 +45,7 @@ from gaitloop.db.models import (
     TrialStep,
     User,
 )
+from gaitloop.db.models.study import SESSION_KINDS
 from gaitloop.errors import DomainError
 
 __all__ = [
@@ -97,7 +98,7 @@ class FilterError(DomainError):
     """A study filter that cannot be read (a date, the kind), naming the field."""
 
 
-KINDS = ("data_collection", "closed_loop")
+KINDS = SESSION_KINDS
 
 
 def parse_filter(date_from: str | None = None, date_to: str | None = None,

@@ -42,10 +42,23 @@ from gaitloop.core.protocol_designs import (
 )
 from gaitloop.core.settings import SETTING_KEYS, SETTINGS, SettingSpec, setting
 
-__all__ = ["BWS_BASIS", "PROTOCOLS", "PlannedSet", "deviation_label", "plan_multi_deviation",
+__all__ = ["BWS_BASIS", "DEFAULT_PROTOCOL", "PROTOCOLS", "PROTOCOL_DESCRIPTIONS", "PROTOCOL_LABELS",
+           "PlannedSet", "deviation_label", "plan_multi_deviation",
            "plan_protocol", "plan_table8"]
 
 PROTOCOLS = ("table8", "multi_deviation")
+DEFAULT_PROTOCOL = "table8"
+#: What the UI calls each protocol, and what it does (GET /meta).
+PROTOCOL_LABELS: dict[str, str] = {"table8": "Table VIII", "multi_deviation": "multi_deviation"}
+PROTOCOL_DESCRIPTIONS: dict[str, str] = {
+    "table8": "The paper's protocol: one or two settings at a time, by fixed amounts.",
+    "multi_deviation": (
+        "Optional: set 1 is the IPG; sets 2–32 each move 2–4 random settings by 1–3 device "
+        "steps, inside the range and the safety bounds (drawn from the subject code, so the "
+        "same plan every time). For training the forward recommender."),
+}
+assert tuple(PROTOCOL_LABELS) == tuple(PROTOCOL_DESCRIPTIONS) == PROTOCOLS
+assert DEFAULT_PROTOCOL in PROTOCOLS
 BWS_BASIS = "body_weight"
 _SIGNS = {1: "+", -1: "−"}
 

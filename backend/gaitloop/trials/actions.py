@@ -39,6 +39,7 @@ from gaitloop.runtime.virtual_device import virtual_body
 from gaitloop.sim.protocols import scenario_settings
 from gaitloop.study.subjects import bounds_of
 from gaitloop.trials.recommenders import load_model
+from gaitloop.trials.schemas import DEVICES, SPEEDUP_MAX, SPEEDUP_MIN
 
 if TYPE_CHECKING:  # the engine imports this module
     from gaitloop.trials.engine import TrialEngine
@@ -102,12 +103,13 @@ def start_trial(
     if subject is None:
         raise TrialError("not_found", f"subject {req.subject_id} not found", "subject_id",
                          status=404)
-    if req.device not in ("virtual", "external"):
-        raise TrialError("invalid", "device must be 'virtual' or 'external'", "device")
+    if req.device not in DEVICES:
+        raise TrialError("invalid", f"device must be {' or '.join(map(repr, DEVICES))}", "device")
     if req.scenario is not None and not 1 <= req.scenario <= 10:
         raise TrialError("invalid", "scenario must be 1–10 (paper Table VI)", "scenario")
-    if not 0.1 <= req.speedup <= 200:
-        raise TrialError("invalid", "speedup must be between 0.1 and 200", "speedup")
+    if not SPEEDUP_MIN <= req.speedup <= SPEEDUP_MAX:
+        raise TrialError("invalid", f"speedup must be between {SPEEDUP_MIN:g} and "
+                         f"{SPEEDUP_MAX:g}", "speedup")
     if req.model_id is not None:
         model = session.get(ModelVersion, req.model_id)
         if model is None or model.status != "ready":

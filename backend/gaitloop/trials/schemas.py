@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat
 
@@ -27,16 +27,30 @@ __all__ = [
 ]
 
 
+Device = Literal["virtual", "external"]
+DEVICES: tuple[str, ...] = get_args(Device)
+#: What the UI calls each device (GET /meta).
+DEVICE_LABELS: dict[str, str] = {"virtual": "Virtual Lokomat", "external": "Robot adapter"}
+#: The virtual device's speed-up (× real time): the range a trial accepts, and the choices the UI
+#: offers (the external device runs in real time).
+SPEEDUP_MIN = 0.1
+SPEEDUP_MAX = 200.0
+VIRTUAL_SPEEDUPS: tuple[float, ...] = (1, 10, 100, 200)
+assert tuple(DEVICE_LABELS) == DEVICES
+assert all(SPEEDUP_MIN <= v <= SPEEDUP_MAX for v in VIRTUAL_SPEEDUPS)
+
+
 class TrialIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     subject_id: RowId
-    device: Literal["virtual", "external"] = "virtual"
+    device: Device = "virtual"
     initial_settings: dict[str, float] | None = Field(
         None, description="physical settings by key; required unless a virtual scenario is given"
     )
     scenario: int | None = Field(None, ge=1, le=10, description="paper Table VI, 1–10")
-    speedup: float = Field(1.0, ge=0.1, le=200, description="virtual device: × real time")
+    speedup: float = Field(1.0, ge=SPEEDUP_MIN, le=SPEEDUP_MAX,
+                           description="virtual device: × real time")
     strategy: LiveStrategy | None = None
     model_id: RowId | None = Field(None, description="a ready model; the active one if omitted")
 

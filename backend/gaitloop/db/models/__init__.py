@@ -20,9 +20,14 @@ from gaitloop.db.models.study import (
 from gaitloop.db.models.trials import Event, Trial, TrialStep
 
 ROLES = ("therapist", "clinician", "researcher", "admin")
+#: What the UI calls each role (GET /meta).
+ROLE_LABELS: dict[str, str] = {"therapist": "Therapist", "clinician": "Clinician",
+                               "researcher": "Researcher", "admin": "Administrator"}
+assert tuple(ROLE_LABELS) == ROLES
 
 __all__ = [
     "ROLES",
+    "ROLE_LABELS",
     "AuditEntry",
     "AuthSession",
     "ChannelMap",

@@ -53,13 +53,23 @@ class ModelVersion(Base):
     activated_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
 
 
+#: A job's statuses, in lifecycle order; a job in one of the final ones never changes again.
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+JOB_FINAL_STATUSES = frozenset({"succeeded", "failed", "cancelled"})
+#: What the UI calls each status (GET /meta).
+JOB_STATUS_LABELS: dict[str, str] = {"queued": "Queued", "running": "Running",
+                                     "succeeded": "Done", "failed": "Failed",
+                                     "cancelled": "Cancelled"}
+assert tuple(JOB_STATUS_LABELS) == JOB_STATUSES and JOB_FINAL_STATUSES <= set(JOB_STATUSES)
+
+
 class Job(Base):
     """Long work run outside a request (training, evaluation), with progress 0–1."""
 
     __tablename__ = "jobs"
     __table_args__ = (
         CheckConstraint(
-            "status IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')", name="status"
+            f"status IN ({', '.join(repr(s) for s in JOB_STATUSES)})", name="status"
         ),
         CheckConstraint("progress >= 0 AND progress <= 1", name="progress"),
         Index("ix_jobs_status", "status"),

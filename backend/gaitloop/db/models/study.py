@@ -48,12 +48,19 @@ class Subject(Base):
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
 
 
+#: A session's kinds, and what the UI calls them (GET /meta).
+SESSION_KINDS = ("data_collection", "closed_loop")
+SESSION_KIND_LABELS: dict[str, str] = {"data_collection": "data collection",
+                                       "closed_loop": "closed loop"}
+assert tuple(SESSION_KIND_LABELS) == SESSION_KINDS
+
+
 class StudySession(Base):
     """One visit of a subject: data collection (rated conditions) or a closed-loop trial."""
 
     __tablename__ = "sessions"
     __table_args__ = (
-        CheckConstraint("kind IN ('data_collection', 'closed_loop')", name="kind"),
+        CheckConstraint(f"kind IN ({', '.join(repr(k) for k in SESSION_KINDS)})", name="kind"),
         CheckConstraint("status IN ('open', 'finished', 'aborted')", name="status"),
     )
 
