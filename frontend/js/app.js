@@ -3,7 +3,7 @@
 
 import { api, describe, setUnauthorizedHandler } from "./api.js";
 import { byId, clear, h, stateBlock } from "./dom.js";
-import { loadMeta } from "./meta.js";
+import { loadMeta, roleLabel } from "./meta.js";
 import { connectionBanner, hooks } from "./ui.js";
 
 /** @import { Meta } from "./meta.js" */
@@ -42,9 +42,6 @@ export const ROUTES = {
   study: { title: "Study", roles: ["researcher"], load: () => import("./views/study.js") },
   users: { title: "Users", roles: ["admin"], load: () => import("./views/admin.js") },
 };
-
-/** @type {Record<string, string>} */
-const ROLE_NAMES = { therapist: "Therapist", clinician: "Clinician", researcher: "Researcher", admin: "Administrator" };
 
 const root = byId("app");
 /** @type {{ me: User | null, meta: Meta | null, navigate: (hash: string) => void }} */
@@ -108,8 +105,8 @@ async function route() {
         "error",
         "This view is not available to you",
         def
-          ? `${def.title} is for ${def.roles.map((r) => ROLE_NAMES[r]).join(", ")}; ` +
-              `you are signed in as ${ROLE_NAMES[me.role] || me.role}.`
+          ? `${def.title} is for ${def.roles.map((r) => roleLabel(meta, r)).join(", ")}; ` +
+              `you are signed in as ${roleLabel(meta, me.role)}.`
           : "There is no such page.",
         allowed.length ? h("a.button", { href: `#/${allowed[0]}` }, `Go to ${ROUTES[allowed[0]].title}`) : null,
       ),
@@ -168,7 +165,7 @@ function renderNav(me, active) {
   clear(
     byId("who"),
     h("span.who-name", { "data-testid": "who-name" }, me.display_name || me.username),
-    h("span.role-badge", { "data-testid": "who-role" }, ROLE_NAMES[me.role] || me.role),
+    h("span.role-badge", { "data-testid": "who-role" }, roleLabel(ctx.meta, me.role)),
     h("button.ghost", { type: "button", onclick: signOut }, "Sign out"),
   );
 }

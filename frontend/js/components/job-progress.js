@@ -2,6 +2,9 @@
 // A job's progress bar (0–100 %) with its status and message, fed by job_progress events.
 
 import { h } from "../dom.js";
+import { jobStatusLabel, loadedMeta } from "../meta.js";
+
+/** @import { Meta } from "../meta.js" */
 
 const SAYS_STATUS = new Set(["queued", "started", "running", "done", "succeeded", "failed"]);
 
@@ -11,16 +14,19 @@ const SAYS_STATUS = new Set(["queued", "started", "running", "done", "succeeded"
  *   error?: string | null, result?: any }} Job
  */
 
-/** @type {Record<string, string>} */
-const STATUS_WORDS = { queued: "Queued", running: "Running", succeeded: "Done", failed: "Failed" };
-
 /**
  * @param {object} [options]
  * @param {string} [options.label]  the bar's accessible name
  * @param {string} [options.testid]  the bar's data-testid
  * @param {string} [options.textTestid]  the status line's data-testid
+ * @param {Meta | null} [options.meta]  words the statuses (default: GET /meta as loaded by the app)
  */
-export function jobProgress({ label = "Job progress", testid = "job-progress", textTestid = "job-text" } = {}) {
+export function jobProgress({
+  label = "Job progress",
+  testid = "job-progress",
+  textTestid = "job-text",
+  meta = loadedMeta(),
+} = {}) {
   const bar = h("div");
   const meter = h(
     "div.progress",
@@ -45,7 +51,7 @@ export function jobProgress({ label = "Job progress", testid = "job-progress", t
       bar.style.width = `${pct}%`;
       meter.setAttribute("aria-valuenow", String(pct));
       meter.setAttribute("aria-valuetext", `${pct} % — ${job.status}`);
-      const what = STATUS_WORDS[job.status] || job.status;
+      const what = jobStatusLabel(meta, job.status);
       // the server's lifecycle messages (services/jobs.py: "queued", "started", "done", "failed")
       // only repeat the status ("Done · 100 % · done"); a progress message ("loading training data") is shown
       const message = job.message && !SAYS_STATUS.has(job.message.trim().toLowerCase()) ? job.message : "";

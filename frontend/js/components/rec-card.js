@@ -6,9 +6,9 @@
 // that reads the walk's ratings waits for them, the card says so and offers to ask without.
 
 import { clear, h } from "../dom.js";
-import { arrow, fmtValue, specOf, stopReason } from "../meta.js";
+import { answerLabel, arrow, fmtValue, specOf, stopReason } from "../meta.js";
 import { settingsEditor } from "./settings-editor.js";
-import { ANSWER } from "./timeline.js";
+import { answerMark } from "./timeline.js";
 
 /** @import { Meta } from "../meta.js" */
 /** @import { Recommendation, Step, Trial } from "../trial.js" */
@@ -74,20 +74,19 @@ function ratingsLine(rec) {
 export function recCard(meta, handlers) {
   const title = h("h2", { id: "rec-title" }, "Recommendation");
   const body = h("div.rec-body", { "aria-live": "polite", "data-testid": "rec-body" });
-  const answerButtons = Object.entries(ANSWER).map(([answer, a]) =>
+  // the server's answers (GET /meta), each with its symbol and colour
+  const answerButtons = meta.answers.map(({ value: answer, label }) =>
     h(
       `button.answer.answer-${answer}`,
       {
         type: "button",
         "aria-pressed": "false",
         dataset: { answer },
-        "aria-label":
-          (a.word === "agree" ? "Agree with" : a.word === "disagree" ? "Disagree with" : "Unsure about") +
-          " the recommendation",
+        "aria-label": `${label} ${answerMark(answer).about} the recommendation`,
         onclick: () => handlers.onAnswer(current.index, answer, reason.value.trim()),
       },
-      h("span.sym", { "aria-hidden": "true" }, a.sym),
-      a.word,
+      h("span.sym", { "aria-hidden": "true" }, answerMark(answer).sym),
+      label.toLowerCase(),
     ),
   );
   const answerNote = h("p.small", { "data-testid": "answer-note", "aria-live": "polite" });
@@ -182,10 +181,11 @@ export function recCard(meta, handlers) {
     reason.disabled = !rec;
     answerNote.textContent = p
       ? p.retrying
-        ? `Not sent yet: your ${ANSWER[p.answer].word} is kept and sent when the connection is back.`
+        ? `Not sent yet: your ${answerLabel(meta, p.answer).toLowerCase()} is kept and sent ` +
+          "when the connection is back."
         : "Sending…"
       : step.response
-        ? `Logged: ${ANSWER[step.response]?.sym ?? ""} ${ANSWER[step.response]?.word ?? step.response}` +
+        ? `Logged: ${answerMark(step.response).sym} ${answerLabel(meta, step.response).toLowerCase()}` +
           (step.response_by ? ` by ${step.response_by}` : "") +
           (step.response_reason ? ` — “${step.response_reason}”` : "")
         : "";

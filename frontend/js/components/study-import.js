@@ -7,13 +7,14 @@
 
 import { ApiError, api, describe } from "../api.js";
 import { clear, field, h } from "../dom.js";
-import { fmtTime } from "../meta.js";
+import { fmtTime, jobIsFinal, loadedMeta } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { connectionBanner } from "../ui.js";
 import { jobProgress } from "./job-progress.js";
 
 const MAX_BYTES = 512 * 2 ** 20; // the server's limit (api/routes/study_imports.py)
-const DONE = new Set(["succeeded", "failed"]);
+
+/** @import { Meta } from "../meta.js" */
 
 const plural = (n, one, many = `${one}s`) => `${n} ${n === 1 ? one : many}`;
 
@@ -88,8 +89,13 @@ function sendZip(file, raters) {
   return api.upload(`/study/imports?${q}`, file, "application/zip");
 }
 
-/** The "Import a study" card; returns { el, close() } (close ends the job's stream). */
-export function studyImport() {
+/**
+ * The "Import a study" card; returns { el, close() } (close ends the job's stream).
+ * @param {{ meta?: Meta | null }} [options]  GET /meta (default: as loaded by the app)
+ */
+export function studyImport({ meta = loadedMeta() } = {}) {
+  /** @param {string} status */
+  const done = (status) => jobIsFinal(meta, status);
   const file = h("input", {
     type: "file",
     id: "imp-file",
@@ -122,7 +128,12 @@ export function studyImport() {
     h("div.row", yes, no),
   );
   // the export's bar on this page is "Job progress"
-  const progress = jobProgress({ label: "Import progress", testid: "import-progress", textTestid: "import-job-text" });
+  const progress = jobProgress({
+    label: "Import progress",
+    testid: "import-progress",
+    textTestid: "import-job-text",
+    meta,
+  });
   const result = h("div.stack", { "aria-live": "polite", "data-testid": "import-result" });
   const list = h("div", { "data-testid": "import-list" });
   /** @type {LiveStream | null} */
@@ -252,7 +263,7 @@ export function studyImport() {
       ["state", "job_progress"],
       (kind, job) => {
         progress.update(job);
-        if (!DONE.has(job.status)) return;
+        if (!done(job.status)) return;
         stream?.close();
         connectionBanner("import", false);
         finished(imp.id);
@@ -342,7 +353,7 @@ export function studyImport() {
     );
     // back on the page while the newest import still runs (a reload, another tab): follow it
     const latest = imports[0];
-    if (resume && latest?.job && !DONE.has(latest.job.status) && !stream) {
+    if (resume && latest?.job && !done(latest.job.status) && !stream) {
       start.disabled = true;
       note.textContent = `Import #${latest.id} of ${latest.filename} is running.`;
       follow(latest);

@@ -3,6 +3,7 @@
 
 import { api, describe } from "../api.js";
 import { field, h } from "../dom.js";
+import { inputBounds } from "../meta.js";
 import { settingsEditor } from "./settings-editor.js";
 
 /** @import { Meta } from "../meta.js" */
@@ -15,22 +16,30 @@ import { settingsEditor } from "./settings-editor.js";
  */
 export function subjectForm(meta, { onCreated, onCancel }) {
   const error = h("p.form-error", { role: "alert" });
+  // the server's limits of a new subject's fields (GET /meta subject_fields)
+  const limits = meta.subject_fields;
   const code = h("input", {
     name: "code",
     required: true,
-    maxlength: 32,
+    maxlength: limits.code_max_length,
     placeholder: "e.g. S-07",
     pattern: meta.subject_code.pattern,
     title: meta.subject_code.rule,
     "aria-describedby": "code-help",
   });
-  const height = h("input", { name: "height_cm", type: "number", min: 101, max: 230, step: "0.1", required: true });
-  const weight = h("input", { name: "weight_kg", type: "number", min: 21, max: 200, step: "0.1", required: true });
-  const age = h("input", { name: "age_years", type: "number", min: 1, max: 120, step: 1, required: true });
+  /**
+   * @param {string} name
+   * @param {number} step
+   */
+  const number = (name, step) =>
+    h("input", { name, type: "number", ...inputBounds(limits[name], step), step: String(step), required: true });
+  const height = number("height_cm", 0.1);
+  const weight = number("weight_kg", 0.1);
+  const age = number("age_years", 1);
   const sex = h(
     "select",
     { name: "sex" },
-    ["unknown", "female", "male", "other"].map((s) => h("option", { value: s }, s)),
+    limits.sex.map((s) => h("option", { value: s, selected: s === limits.sex_default }, s)),
   );
   const withIpg = h("input", { type: "checkbox", id: "with-ipg" });
   const ipg = settingsEditor(meta, {}, { idPrefix: "new-ipg" });

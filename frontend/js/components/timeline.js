@@ -5,20 +5,30 @@
 // stop diamond. Symbols and words carry the meaning; colour only repeats it.
 
 import { h, svg } from "../dom.js";
-import { fmtValue, ratingsSumRange, specOf, stopReason } from "../meta.js";
+import { answerLabel, fmtValue, ratingsSumRange, specOf, stopReason } from "../meta.js";
 
 /** @import { Meta } from "../meta.js" */
 /** @import { Step, Trial } from "../trial.js" */
 
 /**
- * The answers to a recommendation, with their symbol and colour.
- * @type {Record<string, { sym: string, word: string, color: string }>}
+ * How an answer to a recommendation is drawn: its symbol, colour and the word joining it to "the
+ * recommendation" ("Agree with …", "Unsure about …"). The answers and their words are the
+ * server's (GET /meta answers); an answer drawn here without a mark gets a neutral one.
+ * @type {Record<string, { sym: string, color: string, about: string }>}
  */
-export const ANSWER = {
-  agree: { sym: "✓", word: "agree", color: "#009e73" },
-  disagree: { sym: "✗", word: "disagree", color: "#d55e00" },
-  unsure: { sym: "?", word: "unsure", color: "#0072b2" },
+const ANSWER_MARKS = {
+  agree: { sym: "✓", color: "#009e73", about: "with" },
+  disagree: { sym: "✗", color: "#d55e00", about: "with" },
+  unsure: { sym: "?", color: "#0072b2", about: "about" },
 };
+
+/**
+ * The symbol, colour and joining word of an answer.
+ * @param {string} value
+ */
+export function answerMark(value) {
+  return ANSWER_MARKS[value] || { sym: "•", color: "#555555", about: "about" };
+}
 
 /**
  * "s3↑" per changed setting, and a readable sentence.
@@ -199,8 +209,9 @@ export function timeline(meta) {
         );
         bits.push(`then ${own ? "own change" : "applied"} ${lab.long}`);
       }
-      if (s.response && ANSWER[s.response]) {
-        const a = ANSWER[s.response];
+      if (s.response) {
+        const a = answerMark(s.response);
+        const word = answerLabel(meta, s.response).toLowerCase();
         parts.push(
           svg(
             "text",
@@ -216,10 +227,10 @@ export function timeline(meta) {
               "data-answer": s.response,
             },
             a.sym,
-            svg("title", {}, `Response to the recommendation: ${a.word}`),
+            svg("title", {}, `Response to the recommendation: ${word}`),
           ),
         );
-        bits.push(`response ${a.word} (${a.sym})`);
+        bits.push(`response ${word} (${a.sym})`);
       }
       entries.push(h("li", { "data-step": s.index }, bits.join("; ")));
     }

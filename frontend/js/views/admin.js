@@ -8,13 +8,12 @@ import { busy, confirmInline, toast } from "../ui.js";
 
 /** @import { ViewContext } from "../app.js" */
 
-const ROLES = ["therapist", "clinician", "researcher", "admin"];
-
 /**
  * @param {HTMLElement} root
  * @param {ViewContext} ctx
  */
 export async function mount(root, ctx) {
+  const roles = ctx.meta.roles; // the server's roles, in its order
   const listBox = h("div", stateBlock("loading", "Loading users…"));
   const error = h("p.form-error", { role: "alert" });
   const username = h("input", {
@@ -29,7 +28,7 @@ export async function mount(root, ctx) {
   const role = h(
     "select",
     { id: "new-role", name: "role" },
-    ROLES.map((r) => h("option", { value: r }, r)),
+    roles.map((r) => h("option", { value: r.name }, r.label)),
   );
   const password = h("input", {
     id: "new-password",
@@ -150,7 +149,7 @@ export async function mount(root, ctx) {
                     },
                   ),
               },
-              ROLES.map((r) => h("option", { value: r, selected: r === u.role }, r)),
+              roles.map((r) => h("option", { value: r.name, selected: r.name === u.role }, r.label)),
             );
             // a switch: on = the account may sign in; the symbol repeats the word, for sighted users only
             const toggle = h(

@@ -5,7 +5,7 @@
 
 import { ApiError, api, describe, request, sendReliably } from "../api.js";
 import { clear, field, h, stateBlock, uuid } from "../dom.js";
-import { fmtTime, liveStrategies, ratingsSumRange, specOf } from "../meta.js";
+import { fmtTime, liveStrategies, ratingsSumRange, specOf, virtualSpeedups } from "../meta.js";
 import { CONNECTION, LiveStream } from "../events.js";
 import { applyEvent } from "../trial.js";
 import { busy, connectionBanner, hooks, toast, toastError } from "../ui.js";
@@ -147,21 +147,17 @@ async function mountStart(root, ctx) {
       { id: "trial-scenario", name: "scenario" },
       meta.scenarios.map((s) => h("option", { value: s.number }, `${s.number}: ${s.title}`)),
     );
+    // the server's devices and the virtual device's speed-ups (GET /meta)
     const device = h(
       "select",
       { id: "trial-device", name: "device" },
-      h("option", { value: "virtual" }, "Virtual Lokomat"),
-      h("option", { value: "external" }, "Robot adapter"),
+      meta.devices.map((d) => h("option", { value: d.name }, d.label)),
     );
+    const speedupsOf = () => meta.devices.find((d) => d.name === device.value)?.speedups || null;
     const speedup = h(
       "select",
       { id: "trial-speedup", name: "speedup" },
-      [
-        [1, "real time"],
-        [10, "10× faster"],
-        [100, "100× faster"],
-        [200, "200× faster"],
-      ].map(([v, t]) => h("option", { value: v }, t)),
+      virtualSpeedups(meta).map((v) => h("option", { value: v }, v === 1 ? "real time" : `${v}× faster`)),
     );
     const strategy = h(
       "select",
@@ -198,7 +194,7 @@ async function mountStart(root, ctx) {
         rule.textContent =
           `Scenario ${sc.number}: ${sc.title}. ` + `Therapists' heuristic (Table VI): ${heuristic.join(", ")}`;
       }
-      speedupField.hidden = device.value !== "virtual";
+      speedupField.hidden = !speedupsOf();
       if (device.value !== "virtual" && !own) {
         mode.value = "settings";
         sync();
@@ -222,7 +218,7 @@ async function mountStart(root, ctx) {
           const body = { subject_id: Number(subject.value), device: device.value };
           if (mode.value === "scenario") body.scenario = Number(scenario.value);
           else body.initial_settings = editor.values();
-          if (device.value === "virtual") body.speedup = Number(speedup.value);
+          if (speedupsOf()) body.speedup = Number(speedup.value);
           if (strategy.value) body.strategy = strategy.value;
           go.disabled = true;
           try {

@@ -8,6 +8,7 @@ import { clear, field, h, stateBlock } from "../dom.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
+import { jobIsFinal } from "../meta.js";
 
 /** @import { ViewContext } from "../app.js" */
 
@@ -125,7 +126,7 @@ export async function mount(root, ctx) {
   );
   const run = h("button.primary.big", { type: "submit", "data-testid": "eval-run" }, "Run evaluation");
   const error = h("p.form-error", { role: "alert" });
-  const progress = jobProgress();
+  const progress = jobProgress({ meta: ctx.meta });
   const box = h(
     "div",
     { "data-testid": "eval-results" },
@@ -146,10 +147,10 @@ export async function mount(root, ctx) {
       ["state", "job_progress"],
       async (kind, d) => {
         progress.update(d);
-        if (d.status === "succeeded" || d.status === "failed") {
+        if (jobIsFinal(ctx.meta, d.status)) {
           stream?.close();
           connectionBanner("eval", false);
-          if (d.status === "failed") {
+          if (d.status !== "succeeded") {
             clear(box, stateBlock("error", "The evaluation failed", d.error || ""));
             return;
           }

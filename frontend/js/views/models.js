@@ -4,7 +4,7 @@
 
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
-import { fmtTime, liveStrategies } from "../meta.js";
+import { fmtTime, jobIsFinal, liveStrategies } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, confirmInline, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
@@ -71,7 +71,7 @@ export async function mount(root, ctx) {
     "div",
     stateBlock("empty", "Select a version", "Its hyperparameters, metrics and training data appear here."),
   );
-  const progress = jobProgress();
+  const progress = jobProgress({ meta: ctx.meta });
   /** @type {LiveStream | null} */
   let stream = null;
   /** @type {number | null} */
@@ -319,7 +319,7 @@ export async function mount(root, ctx) {
           return;
         }
         progress.update(d);
-        if (d.status === "succeeded" || d.status === "failed") {
+        if (jobIsFinal(ctx.meta, d.status)) {
           stream?.close();
           connectionBanner("job", false);
           load();

@@ -9,7 +9,7 @@
 
 import { api, describe } from "../api.js";
 import { clear, field, h, stateBlock } from "../dom.js";
-import { fmtTime, strategyLabel } from "../meta.js";
+import { fmtTime, jobIsFinal, strategyLabel } from "../meta.js";
 import { LiveStream, CONNECTION } from "../events.js";
 import { busy, connectionBanner, toast } from "../ui.js";
 import { jobProgress } from "../components/job-progress.js";
@@ -106,11 +106,9 @@ export async function mount(root, ctx) {
   const kind = h(
     "select",
     { id: "st-kind", name: "kind" },
-    [
-      ["", "all sessions"],
-      ["closed_loop", "closed loop"],
-      ["data_collection", "data collection"],
-    ].map(([v, t]) => h("option", { value: v }, t)),
+    h("option", { value: "" }, "all sessions"),
+    // the server's session kinds (GET /meta)
+    ctx.meta.session_kinds.map((k) => h("option", { value: k.name }, k.label)),
   );
   const subject = h("input", { id: "st-subject", name: "subject", placeholder: "e.g. D-01, D-02" });
   const t7Box = h("div", { "data-testid": "study-table7" }, stateBlock("loading", "Loading Table VII…"));
@@ -127,7 +125,7 @@ export async function mount(root, ctx) {
     },
     "…with signal files",
   );
-  const exportProgress = jobProgress();
+  const exportProgress = jobProgress({ meta: ctx.meta });
   const exportError = h("p.form-error", { role: "alert", "data-testid": "export-error" });
   const exportReady = h("div", { "data-testid": "export-ready" });
   const exportList = h("div", { "data-testid": "export-list" });
@@ -163,7 +161,7 @@ export async function mount(root, ctx) {
     "Replay over logged trials",
   );
 
-  const importer = studyImport();
+  const importer = studyImport({ meta: ctx.meta });
   root.append(
     h(
       "div.stack",
@@ -258,10 +256,10 @@ export async function mount(root, ctx) {
       ["state", "job_progress"],
       async (kind, d) => {
         exportProgress.update(d);
-        if (d.status !== "succeeded" && d.status !== "failed") return;
+        if (!jobIsFinal(ctx.meta, d.status)) return;
         stream?.close();
         connectionBanner("export", false);
-        if (d.status === "failed") {
+        if (d.status !== "succeeded") {
           exportError.textContent =
             `The export failed and nothing was stored. The server said: ${d.error || "no reason given"}. ` +
             "Try again; if it fails again, tell the study's administrator.";

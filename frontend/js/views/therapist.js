@@ -6,7 +6,7 @@
 
 import { api, describe, sendReliably } from "../api.js";
 import { clear, h, stateBlock, typingIn } from "../dom.js";
-import { fmtDelta, fmtTime, specOf } from "../meta.js";
+import { fmtDelta, fmtTime, protocolOf, specOf, virtualSpeedups } from "../meta.js";
 import { confirmInline, toast, toastError } from "../ui.js";
 import { padsHelp, ratingPads } from "../components/pads.js";
 import { jointPlot } from "../components/plot.js";
@@ -29,29 +29,6 @@ export async function mount(root, ctx, params) {
   if (params[0] === "subject" && params[1]) return mountSubject(root, ctx, Number(params[1]));
   return mountSubjects(root, ctx);
 }
-
-/**
- * The data-collection protocols, the default first: the server's names (GET /meta does not list
- * them), what the UI calls them and what they do.
- */
-const PROTOCOLS = [
-  {
-    name: "table8",
-    label: "Table VIII",
-    note: "The paper's protocol: one or two settings at a time, by fixed amounts.",
-  },
-  {
-    name: "multi_deviation",
-    label: "multi_deviation",
-    note:
-      "Optional: set 1 is the IPG; sets 2–32 each move 2–4 random settings by 1–3 device steps, inside the " +
-      "range and the safety bounds (drawn from the subject code, so the same plan every time). " +
-      "For training the forward recommender.",
-  },
-];
-
-/** @param {string} name  a protocol's name; an unknown one is shown by its name */
-const protocolOf = (name) => PROTOCOLS.find((p) => p.name === name) || { name, label: name, note: "" };
 
 /** @param {any} s  a subject */
 const bodyText = (s) => `${s.height_cm} cm · ${s.weight_kg} kg · ${s.age_years} y · ${s.sex}`;
@@ -154,17 +131,19 @@ async function mountSubject(root, ctx, subjectId) {
     placeholder: "e.g. strap sizes, cuff positions",
   });
   const error = h("p.form-error", { role: "alert" });
-  const start = h("button.primary.big", { type: "submit" }, `Start ${PROTOCOLS[0].label} session`);
+  // the server's protocols (GET /meta), its default chosen
+  const defaultProtocol = protocolOf(meta);
+  const start = h("button.primary.big", { type: "submit" }, `Start ${defaultProtocol.label} session`);
   const protoNote = h("p.small.muted", { id: "protocol-note", "data-testid": "protocol-note" });
   const describeProto = () => {
-    const chosen = protocolOf(protoSel.value);
+    const chosen = protocolOf(meta, protoSel.value);
     start.textContent = `Start ${chosen.label} session`;
-    protoNote.textContent = chosen.note;
+    protoNote.textContent = chosen.description;
   };
   const protoSel = h(
     "select",
     { id: "session-protocol", name: "protocol", "aria-describedby": "protocol-note", onchange: () => describeProto() },
-    PROTOCOLS.map((p, i) => h("option", { value: p.name, selected: i === 0 }, p.label)),
+    meta.protocols.map((p) => h("option", { value: p.name, selected: p.name === defaultProtocol.name }, p.label)),
   );
   describeProto();
   const form = h(
@@ -194,8 +173,8 @@ async function mountSubject(root, ctx, subjectId) {
     h("h2", { id: "new-session-title" }, "New data-collection session"),
     h(
       "p.muted",
-      "The 32 sets of the protocol (Table VIII by default) are planned relative to the initial physiological " +
-        "gait (IPG): the settings at which you rated all four phases 3.",
+      `The 32 sets of the protocol (${defaultProtocol.label} by default) are planned relative to the initial ` +
+        "physiological gait (IPG): the settings at which you rated all four phases 3.",
     ),
     h("label", { for: "session-protocol" }, "Protocol"),
     protoSel,
@@ -308,7 +287,7 @@ async function mountSession(root, ctx, sessionId) {
   const finishBtn = closed
     ? null
     : h("button", { type: "button", "aria-expanded": "false", onclick: () => askFinish() }, "Finish session…");
-  const barInfo = `subject ${subject.code} · ${(session.protocol ? protocolOf(session.protocol) : PROTOCOLS[0]).label}`;
+  const barInfo = `subject ${subject.code} · ${protocolOf(meta, session.protocol).label}`;
   const head = h(
     "div.trial-bar.collect-bar",
     h("span.title", `Session ${session.id}`),
@@ -377,7 +356,7 @@ async function mountSession(root, ctx, sessionId) {
   const walkSpeed = h(
     "select",
     { id: "walk-speed", "aria-label": "Virtual patient speed" },
-    [1, 5, 20, 100].map((v) => h("option", { value: String(v) }, `${v}× real time`)),
+    virtualSpeedups(meta).map((v) => h("option", { value: String(v) }, `${v}× real time`)),
   );
   const walkBtn = h(
     "button",
