@@ -18,7 +18,9 @@ pytestmark = pytest.mark.browser
 
 
 def test_export_with_signals_runs_as_a_job_with_progress_and_a_download(app_server, page) -> None:  # type: ignore[no-untyped-def]
-    code = query(app_server, "SELECT code FROM subjects ORDER BY code LIMIT 1")[0][0]
+    # a demo subject (walked and recorded): other browser tests add subjects to the same server
+    code = query(app_server, "SELECT code FROM subjects WHERE code LIKE 'D-%' ORDER BY code "
+                 "LIMIT 1")[0][0]
     recorded = query(app_server, "SELECT count(*) FROM recordings r JOIN conditions c ON "
                      "c.id = r.condition_id JOIN sessions s ON s.id = c.session_id JOIN subjects "
                      "u ON u.id = s.subject_id WHERE u.code = :c AND r.n_samples > 0", c=code)[0][0]
