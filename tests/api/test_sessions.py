@@ -142,6 +142,9 @@ def test_protocol_respects_safety_bounds_and_flags(therapist) -> None:  # type: 
     assert s3["target"]["speed"] == 2.5 and s3["clipped"] and not s3["no_change"]
     assert s3["adjusted"][0]["reason"] == "safety bounds"
     assert plan["sets"][4]["target"]["speed"] == 1.5
+    # clipped to the bounds, sets 3 and 5 walk what sets 2 and 4 walk: flagged on both sides
+    same = {s["set"]: s["same_target_as"] for s in plan["sets"] if s["same_target_as"]}
+    assert same == {2: [3], 3: [2], 4: [5], 5: [4]}
 
 
 def test_protocol_with_explicit_ipg_and_no_change_flag(therapist) -> None:  # type: ignore[no-untyped-def]

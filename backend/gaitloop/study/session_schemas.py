@@ -101,6 +101,10 @@ class ProtocolSetOut(BaseModel):
         description="settings moved to the grid, the device range or the safety bounds")
     clipped: bool
     no_change: bool
+    same_target_as: list[int] = Field(
+        default_factory=list, description="other sets of the protocol with exactly these "
+        "settings (a target clipped to the device range or the safety bounds can coincide with "
+        "another set's): walking both repeats one condition")
     has_recording: bool
     phases_rated: list[str] = Field(description="phases the caller has rated")
     complete: bool = Field(description="rated in all four phases (by the caller, if a rater)")

@@ -310,14 +310,19 @@ def protocol_view(db: Session, caller: Rater, session: StudySession) -> dict[str
     is_rater = caller.role == "therapist"
     by_anyone = set() if is_rater else ratings.rated_by_anyone(db, ids)
     codes = ratings.PHASE_CODES
+    by_target: dict[tuple[tuple[str, float], ...], list[int]] = {}
+    for c in rows:
+        by_target.setdefault(tuple(sorted(c.settings.items())), []).append(c.protocol_set or 0)
     sets = []
     for c in rows:
         plan = c.plan or {}
+        twins = by_target[tuple(sorted(c.settings.items()))]
         sets.append({
             "condition_id": c.id, "set": c.protocol_set or 0, "group": plan.get("group", ""),
             "label": c.label, "target": c.settings, "requested": plan.get("requested", {}),
             "adjusted": plan.get("adjusted", []), "clipped": bool(plan.get("clipped")),
             "no_change": bool(plan.get("no_change")), "has_recording": c.id in recorded,
+            "same_target_as": [n for n in twins if n != c.protocol_set],
             "phases_rated": [p for p in codes if p in mine[c.id]],
             "complete": mine[c.id] >= set(codes) if is_rater else c.id in by_anyone,
             "started_at": iso(c.started_at), "steady_at": iso(c.steady_at),

@@ -532,6 +532,11 @@ async function mountSession(root, ctx, sessionId) {
           ".",
       );
     if (set.no_change) notes.push("This set equals the IPG after adjustment.");
+    if (set.same_target_as?.length)
+      notes.push(
+        `Same settings as set${set.same_target_as.length > 1 ? "s" : ""} ${set.same_target_as.join(", ")} ` +
+          "after adjustment: walking both repeats one condition.",
+      );
     setNote.textContent = notes.join(" ");
     targets.update(set.target, { compare: ipg, bounds: subject.safety_bounds, fixedValues: set.target });
     pads.reset();
