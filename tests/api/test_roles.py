@@ -87,38 +87,47 @@ def _call(client: TestClient, method: str, path: str, body, ids, n: int):  # typ
     return client.request(method, url, json=_fill(body, ids, n) if body is not None else None)
 
 
-@pytest.mark.parametrize(("method", "path", "body", "allowed"), MATRIX,
-                         ids=[f"{m} {p}" for m, p, _, _ in MATRIX])
-def test_role_matrix(world, anon, method, path, body, allowed) -> None:  # type: ignore[no-untyped-def]
+def test_role_matrix(world, anon) -> None:  # type: ignore[no-untyped-def]
+    """Every cell of the matrix, against one world (a cell's outcome is admission, which the
+    earlier cells' writes do not change); every wrong cell is reported, not only the first."""
     clients, ids = world
-    assert _call(anon, method, path, body, ids, 0).status_code == 401
-    for n, role in enumerate(ROLES, start=1):
-        res = _call(clients[role], method, path, body, ids, n)
-        if role in allowed:
-            assert res.status_code not in (401, 403), (role, res.status_code, res.text)
-        else:
-            assert res.status_code == 403, (role, res.status_code, res.text)
-            assert res.json()["error"]["code"] == "forbidden"
+    wrong = []
+    for method, path, body, allowed in MATRIX:
+        res = _call(anon, method, path, body, ids, 0)
+        if res.status_code != 401:
+            wrong.append(f"{method} {path} anonymous: {res.status_code}")
+        for n, role in enumerate(ROLES, start=1):
+            res = _call(clients[role], method, path, body, ids, n)
+            if role in allowed and res.status_code in (401, 403):
+                wrong.append(f"{method} {path} {role}: {res.status_code} {res.text}")
+            elif role not in allowed and (res.status_code != 403
+                                          or res.json()["error"]["code"] != "forbidden"):
+                wrong.append(f"{method} {path} {role}: {res.status_code}, expected 403 forbidden")
+    assert not wrong, "\n".join(wrong)
 
 
 MUTATIONS = [row for row in MATRIX if row[0] != "GET"]
 
 
-@pytest.mark.parametrize(("method", "path", "body", "allowed"), MUTATIONS,
-                         ids=[f"{m} {p}" for m, p, _, _ in MUTATIONS])
-def test_cookie_mutations_need_csrf(world, method, path, body, allowed) -> None:  # type: ignore[no-untyped-def]
+def test_cookie_mutations_need_csrf(world) -> None:  # type: ignore[no-untyped-def]
+    """Every mutation of the matrix, by a role it admits, without and with a wrong CSRF token."""
     clients, ids = world
-    role = next(r for r in ROLES if r in allowed and r != D)
-    client = clients[role]
-    token = client.headers.pop("X-CSRF-Token")
-    try:
-        res = _call(client, method, path, body, ids, 0)
-        assert res.status_code == 403 and res.json()["error"]["code"] == "csrf"
-        client.headers["X-CSRF-Token"] = token[:-1] + ("A" if token[-1] != "A" else "B")
-        res = _call(client, method, path, body, ids, 0)
-        assert res.status_code == 403 and res.json()["error"]["code"] == "csrf"
-    finally:
-        client.headers["X-CSRF-Token"] = token
+    wrong = []
+    for method, path, body, allowed in MUTATIONS:
+        role = next(r for r in ROLES if r in allowed and r != D)
+        client = clients[role]
+        token = client.headers.pop("X-CSRF-Token")
+        try:
+            for header in (None, token[:-1] + ("A" if token[-1] != "A" else "B")):
+                if header is not None:
+                    client.headers["X-CSRF-Token"] = header
+                res = _call(client, method, path, body, ids, 0)
+                if res.status_code != 403 or res.json()["error"]["code"] != "csrf":
+                    wrong.append(f"{method} {path} {role} csrf={header is not None}: "
+                                 f"{res.status_code}")
+        finally:
+            client.headers["X-CSRF-Token"] = token
+    assert not wrong, "\n".join(wrong)
 
 
 def test_researcher_read_admission_is_for_reads_only(world) -> None:  # type: ignore[no-untyped-def]
