@@ -201,6 +201,19 @@ def postgres_server_url() -> Iterator[str | None]:
         admin.dispose()
 
 
+@pytest.fixture
+def postgres_only_url(postgres_server_url: str | None) -> str:
+    """This worker's PostgreSQL database, for a test that exists only there (advisory locks,
+    procrastinate). Without GAITLOOP_TEST_DATABASE_URL it is skipped on a developer's machine and
+    fails in CI (``CI`` or ``GAITLOOP_REQUIRE_POSTGRES=1``): there it must run."""
+    if postgres_server_url is None:
+        message = f"needs PostgreSQL: set {PG_ENV}"
+        if os.environ.get("CI") or os.environ.get("GAITLOOP_REQUIRE_POSTGRES") == "1":
+            pytest.fail(message)
+        pytest.skip(message)
+    return postgres_server_url
+
+
 @pytest.fixture(params=_backends())
 def blank_database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     """An empty database of each backend (PostgreSQL: a fresh schema reset per test)."""

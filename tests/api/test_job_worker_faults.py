@@ -278,17 +278,15 @@ def test_an_export_whose_worker_died_mid_store_keeps_no_file(
 # --- PostgreSQL: procrastinate's stalled jobs ----------------------------------------------------
 
 @pytest.fixture
-def pg_queue_url(postgres_server_url: str | None) -> Iterator[str]:
+def pg_queue_url(postgres_only_url: str) -> Iterator[str]:
     """The migrated PostgreSQL test database (the job queue's tables included), for a test that
     commits for real (procrastinate uses connections of its own, outside the rolled-back test
     transaction); it removes what it wrote. Not parametrised over SQLite: it exists only on
     PostgreSQL (``.ci/run`` sets GAITLOOP_TEST_DATABASE_URL, so there it always runs)."""
-    if postgres_server_url is None:
-        pytest.skip("needs PostgreSQL: set GAITLOOP_TEST_DATABASE_URL")
     from gaitloop.db import migrate
 
-    migrate.upgrade(postgres_server_url)
-    yield postgres_server_url
+    migrate.upgrade(postgres_only_url)
+    yield postgres_only_url
 
 
 def _remove_jobs(factory: sessionmaker[Session], ids: list[int]) -> None:

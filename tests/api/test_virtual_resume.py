@@ -33,15 +33,13 @@ def factory(blank_database_url: str) -> Iterator[sessionmaker[Session]]:
 
 
 @pytest.fixture
-def pg_factory(postgres_server_url: str | None) -> Iterator[sessionmaker[Session]]:
-    """PostgreSQL only: leases between processes exist only there (.ci/run sets the URL)."""
-    if postgres_server_url is None:
-        pytest.skip("needs PostgreSQL: set GAITLOOP_TEST_DATABASE_URL")
-    engine = make_engine(postgres_server_url)
+def pg_factory(postgres_only_url: str) -> Iterator[sessionmaker[Session]]:
+    """PostgreSQL only: leases between processes exist only there."""
+    engine = make_engine(postgres_only_url)
     with engine.begin() as conn:
         conn.exec_driver_sql("DROP SCHEMA public CASCADE")
         conn.exec_driver_sql("CREATE SCHEMA public")
-    migrate.upgrade(postgres_server_url)
+    migrate.upgrade(postgres_only_url)
     yield make_session_factory(engine)
     engine.dispose()
 
