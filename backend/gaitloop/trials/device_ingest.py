@@ -29,30 +29,33 @@ MAX_CHUNK_SAMPLES = 20_000
 DEVICE_EVENT_KINDS = frozenset({"settings_applied", "trial_finished", "measurement_failed"})
 
 
-def external_trial(db: Session, trial_id: int) -> Trial:
-    """The running trial ``trial_id`` walked by an external device: 404, or 409 for a trial that
-    ended or that the virtual device walks."""
+def _trial(db: Session, trial_id: int) -> Trial:
     trial = db.get(Trial, trial_id)
     if trial is None:
         raise TrialError("not_found", f"trial {trial_id} not found", status=404)
-    if trial.state != "running":
-        raise TrialError("trial_finished", f"trial {trial_id} is {trial.state}", status=409)
+    return trial
+
+
+def _walked_externally(trial: Trial) -> Trial:
     if trial.device != "external":
         raise TrialError("virtual_device", "this trial is walked by the virtual device",
                          status=409)
     return trial
+
+
+def external_trial(db: Session, trial_id: int) -> Trial:
+    """The running trial ``trial_id`` walked by an external device: 404, or 409 for a trial that
+    ended or that the virtual device walks."""
+    trial = _trial(db, trial_id)
+    if trial.state != "running":
+        raise TrialError("trial_finished", f"trial {trial_id} is {trial.state}", status=409)
+    return _walked_externally(trial)
 
 
 def watched_trial(db: Session, trial_id: int) -> Trial:
     """A trial walked by an external device, running or ended (an adapter learns of the end):
     404, or 409 for a trial that the virtual device walks."""
-    trial = db.get(Trial, trial_id)
-    if trial is None:
-        raise TrialError("not_found", f"trial {trial_id} not found", status=404)
-    if trial.device != "external":
-        raise TrialError("virtual_device", "this trial is walked by the virtual device",
-                         status=409)
-    return trial
+    return _walked_externally(_trial(db, trial_id))
 
 
 def device_state(db: Session, trial_id: int) -> dict[str, Any]:
