@@ -113,7 +113,7 @@ def test_one_process_walks_a_trial_and_another_takes_over_when_it_stops(pg_facto
         assert first.resume_virtual() == [tid]
         assert second.resume_virtual() == []  # the first holds the lease
         assert second.start_virtual(tid) is False
-        first.close()  # its process stops: the lease goes with its connection
+        first.stop(tid)  # it stops walking: the lease is free at once (its connection lives on)
         assert second.resume_virtual() == [tid]
         _wait_for_kind(pg_factory, tid, {"recommendation", "stop"})
     finally:

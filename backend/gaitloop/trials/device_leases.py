@@ -38,6 +38,8 @@ class DeviceLeases:
     def claim(self, trial_id: int) -> bool:
         """True if this process now holds the trial's lease (also if it held it already)."""
         with self._lock:
+            if trial_id in self._held:  # PostgreSQL counts a lock taken twice: take it once
+                return True
             if self._dsn is None:
                 self._held.add(trial_id)
                 return True
